@@ -1,0 +1,23 @@
+# The two commands of the README. Both bootstrap .venv from pyproject.toml when it is missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: test demo lint
+
+$(BIN)/blind: pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(BIN)/blind
+
+lint: $(BIN)/blind
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+# pytest exits 5 when it collects no test; that must fail, so the exit code is passed through.
+test: lint
+	$(BIN)/python -m pytest
+
+demo: $(BIN)/blind
+	$(BIN)/blind demo

@@ -1,0 +1,1 @@
+"""Front ends: the `blind` CLI, critics (oracle and console), evaluation and benchmarks."""

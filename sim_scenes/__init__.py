@@ -1,0 +1,1 @@
+"""The simulated world: Fetch model, Box and Stove scenes and their variations, sensing, truth."""
