@@ -1,0 +1,81 @@
+"""Tests of the scripted evaluation: argument parsing, seeding, summary and a tiny real run."""
+
+from __future__ import annotations
+
+import pytest
+
+from clients.eval_report import summarise
+from clients.evaluation import EvalCfg, episode_seed, parse_names, parse_variations, plan_episodes
+
+
+def test_variations_count_means_zero_to_n_minus_one() -> None:
+    assert parse_variations("3") == (0, 1, 2)
+
+
+def test_variations_ranges_and_lists() -> None:
+    assert parse_variations("100-103") == (100, 101, 102, 103)
+    assert parse_variations("0,3,5-7") == (0, 3, 5, 6, 7)
+    assert parse_variations("7-7") == (7,)
+
+
+@pytest.mark.parametrize("text", ["0", "", "a", "5-3", "1,,2", "-2", "1-2-3", "3,1-4", "2.5"])
+def test_bad_variations_are_rejected_with_the_text(text: str) -> None:
+    with pytest.raises(ValueError, match="variations"):
+        parse_variations(text)
+
+
+def test_names_all_and_unknown() -> None:
+    allowed = ("blind", "trajopt")
+    assert parse_names("all", allowed, "method") == allowed
+    assert parse_names("trajopt", allowed, "method") == ("trajopt",)
+    with pytest.raises(ValueError, match="nope"):
+        parse_names("blind,nope", allowed, "method")
+
+
+def test_seeds_depend_on_every_part_of_the_episode_only(tmp_path) -> None:
+    base = episode_seed(0, "box", "blind", 3, 1)
+    assert base == episode_seed(0, "box", "blind", 3, 1)
+    others = {
+        episode_seed(1, "box", "blind", 3, 1),
+        episode_seed(0, "stove", "blind", 3, 1),
+        episode_seed(0, "box", "rblind", 3, 1),
+        episode_seed(0, "box", "blind", 4, 1),
+        episode_seed(0, "box", "blind", 3, 0),
+    }
+    assert base not in others and len(others) == 5
+    small = plan_episodes(EvalCfg(out=tmp_path, methods=("blind",), variations=(3,), runs=2))
+    large = plan_episodes(EvalCfg(out=tmp_path, variations=(0, 3), runs=5))
+    by_key = {e.key: e.seed for e in large}
+    assert all(by_key[e.key] == e.seed for e in small)
+
+
+def _record(method: str, success: bool, effort: int | None, length: float, run: int) -> dict:
+    return {
+        "task": "box",
+        "method": method,
+        "variation": 0,
+        "run": run,
+        "success": success,
+        "teaching_effort": effort,
+        "path_length": length,
+        "budget": 20,
+        "features": "rbf",
+    }
+
+
+def test_failures_count_at_the_budget_and_lengths_only_of_approved() -> None:
+    records = [
+        _record("blind", True, 2, 10.0, 0),
+        _record("blind", False, 20, 99.0, 1),
+        _record("trajopt", True, 1, 5.0, 0),
+        _record("trajopt", False, 1, 7.0, 1),
+    ]
+    summary = summarise(records)
+    assert summary["box"]["blind"] == {
+        "episodes": 2,
+        "teaching_effort": 11.0,
+        "success_rate": 0.5,
+        "path_length": 10.0,
+    }
+    assert summary["box"]["trajopt"]["teaching_effort"] is None
+    assert summary["box"]["trajopt"]["path_length"] == 5.0
