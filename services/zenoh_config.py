@@ -1,0 +1,207 @@
+"""The one place that turns command-line options into zenoh sessions, and the plumbing they share.
+
+Defaults (docs/protocol.md): peer mode, multicast scouting off, gossip on, listen on any free
+loopback port, connect to `tcp/127.0.0.1:7447`. Every role takes `--zenoh-config FILE`,
+`--mode`, `--listen ENDPOINT` and `--connect ENDPOINT` (both repeatable), `--prefix`, `--id`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeVar
+
+from services.messages import ID_PATTERN, Message, MessageError, decode, encode
+
+if TYPE_CHECKING:
+    import zenoh
+
+#: the endpoint `blind world` listens on and the other roles connect to by default
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: any free loopback port, so that gossip can join peers into a full mesh
+ANY_LOOPBACK = "tcp/127.0.0.1:0"
+
+M = TypeVar("M", bound=Message)
+log = logging.getLogger(__name__)
+
+
+class RemoteError(RuntimeError):
+    """A query got an error reply, or no reply at all."""
+
+
+@dataclass(frozen=True)
+class ZenohCfg:
+    """How one process joins the system."""
+
+    #: zenoh JSON5 configuration file read first, or None
+    config_file: str | None = None
+    #: "peer", "client" or "router"; None keeps the file's mode
+    mode: str | None = "peer"
+    #: endpoints to listen on
+    listen: tuple[str, ...] = (ANY_LOOPBACK,)
+    #: endpoints to connect to
+    connect: tuple[str, ...] = (DEFAULT_ENDPOINT,)
+    #: first chunk of every key expression
+    prefix: str = "blind"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("peer", "client", "router", None):
+            raise ValueError(f"mode must be peer, client or router, got {self.mode!r}")
+        if not all(ID_PATTERN.fullmatch(c) for c in self.prefix.split("/")):
+            raise ValueError(f"prefix must be chunks of {ID_PATTERN.pattern}, got {self.prefix!r}")
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key expressions of docs/protocol.md under one prefix."""
+
+    prefix: str = "blind"
+
+    def world(self, world: str, what: str) -> str:
+        """`{p}/world/{world}/{what}`: observation, problem, truth or execute."""
+        return f"{self.prefix}/world/{world}/{what}"
+
+    def solve(self, planner: str) -> str:
+        """`{p}/planner/{planner}/solve`."""
+        return f"{self.prefix}/planner/{planner}/solve"
+
+    def session(self, sid: str, what: str) -> str:
+        """`{p}/session/{sid}/{what}`: candidate, critique, result or status; sid may be `*`."""
+        return f"{self.prefix}/session/{sid}/{what}"
+
+    def alive(self, role: str, ident: str) -> str:
+        """`{p}/alive/{role}/{id}`, the liveliness token of a process."""
+        return f"{self.prefix}/alive/{role}/{ident}"
+
+    def session_of(self, key: str) -> str:
+        """The session id in a `{p}/session/{sid}/...` key; ValueError for another key."""
+        head = f"{self.prefix}/session/"
+        parts = key[len(head) :].split("/") if key.startswith(head) else []
+        if len(parts) != 2 or not ID_PATTERN.fullmatch(parts[0]):
+            raise ValueError(f"{key!r} is not a {head}<sid>/<what> key")
+        return parts[0]
+
+
+def add_zenoh_args(
+    parser: argparse.ArgumentParser,
+    role: str,
+    listen: tuple[str, ...] = (ANY_LOOPBACK,),
+    connect: tuple[str, ...] = (DEFAULT_ENDPOINT,),
+) -> None:
+    """Add --id, --prefix, --zenoh-config, --mode, --listen, --connect with a role's defaults."""
+    parser.add_argument("--id", default=role, help=f"this process's id (default {role})")
+    parser.add_argument("--prefix", default="blind", help="key expression prefix")
+    parser.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 configuration")
+    parser.add_argument("--mode", choices=("peer", "client", "router"), help="zenoh mode")
+    parser.add_argument(
+        "--listen", action="append", metavar="ENDPOINT", help=f"default {','.join(listen)}"
+    )
+    parser.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", help=f"default {','.join(connect)}"
+    )
+    parser.set_defaults(default_listen=listen, default_connect=connect)
+
+
+def cfg_from_args(args: argparse.Namespace) -> ZenohCfg:
+    """ZenohCfg from parsed options; with a config file, only the options given override it."""
+    if not ID_PATTERN.fullmatch(args.id):
+        raise ValueError(f"--id must match {ID_PATTERN.pattern}, got {args.id!r}")
+    if args.zenoh_config:
+        return ZenohCfg(
+            config_file=args.zenoh_config,
+            mode=args.mode,
+            listen=tuple(args.listen or ()),
+            connect=tuple(args.connect or ()),
+            prefix=args.prefix,
+        )
+    mode = args.mode or "peer"
+    default_listen = () if mode == "client" else args.default_listen
+    return ZenohCfg(
+        mode=mode,
+        listen=tuple(args.listen or default_listen),
+        connect=tuple(args.connect or args.default_connect),
+        prefix=args.prefix,
+    )
+
+
+def build_config(cfg: ZenohCfg) -> zenoh.Config:
+    """The zenoh.Config of cfg: the file (if any), then mode, endpoints and scouting."""
+    import zenoh
+
+    if cfg.config_file:
+        conf = zenoh.Config.from_file(cfg.config_file)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "true")
+    if cfg.mode is not None:
+        conf.insert_json5("mode", json.dumps(cfg.mode))
+    if cfg.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    if cfg.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+    return conf
+
+
+@contextmanager
+def open_session(cfg: ZenohCfg) -> Iterator[zenoh.Session]:
+    """A zenoh session that is closed however the block ends (an open one hangs exit)."""
+    import zenoh
+
+    session = zenoh.open(build_config(cfg))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM, so a process can leave its loop and close its session."""
+    stop = threading.Event()
+
+    def handler(signum: int, _frame: object) -> None:
+        log.info("signal %d: shutting down", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
+def query(
+    session: zenoh.Session,
+    key: str,
+    cls: type[M],
+    request: Message | None = None,
+    timeout: float = 10.0,
+) -> M:
+    """Get key (with request as payload) and decode the first reply; RemoteError otherwise."""
+    payload = encode(request) if request is not None else None
+    errors = []
+    for reply in session.get(key, payload=payload, timeout=timeout):
+        if reply.ok is not None:
+            try:
+                return decode(cls, reply.ok.payload.to_bytes())
+            except MessageError as err:
+                errors.append(f"bad reply: {err}")
+        else:
+            errors.append(reply.err.payload.to_string())
+    raise RemoteError(f"get {key}: {'; '.join(errors) or f'no reply within {timeout} s'}")
+
+
+def reply_with(query_: zenoh.Query, make: object, what: str) -> None:
+    """Answer query_ with encode(make()), or with reply_err if make raises; never raises."""
+    try:
+        query_.reply(query_.key_expr, encode(make()))  # type: ignore[operator]
+    except (MessageError, ValueError, KeyError, LookupError, RemoteError) as err:
+        log.warning("%s %s: %s", what, query_.key_expr, err)
+        query_.reply_err(str(err))
+    except Exception as err:  # a zenoh callback swallows exceptions; report it to the asker
+        log.exception("%s %s failed", what, query_.key_expr)
+        query_.reply_err(f"{type(err).__name__}: {err}")
