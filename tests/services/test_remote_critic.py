@@ -1,0 +1,54 @@
+"""The zenoh-side critic re-puts a candidate until the critique of its iteration arrives."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from blind_engine.critique import Accept, Candidate, Critique
+from services.messages import CandidateMsg, CritiqueMsg, decode
+from services.remote_critic import CriticTimeoutError, RemoteCritic, RemoteCriticCfg, SessionInfo
+
+INFO = SessionInfo("s1", "box0", "oracle", "p", "blind", 20, tuple(f"j{i}" for i in range(8)))
+
+
+def candidate(iteration: int) -> Candidate:
+    return Candidate(iteration, np.zeros((5, 8)), ((0, 2), (2, 4)), np.zeros((5, 3)))
+
+
+def test_late_critique_is_taken_after_reputs_and_stale_ones_are_ignored() -> None:
+    puts: list[CandidateMsg] = []
+    critic = RemoteCritic(INFO, lambda b: puts.append(decode(CandidateMsg, b)), RemoteCriticCfg(
+        repeat=0.02, timeout=5.0), threading.Event())  # fmt: skip
+    reasons: list[str | None] = []
+
+    def critic_side() -> None:
+        while len(puts) < 3:
+            threading.Event().wait(0.01)
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 2, True, ())))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, False, (True,))))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, False, (True, False))))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, True, ())))
+
+    worker = threading.Thread(target=critic_side)
+    worker.start()
+    verdict = critic.review(candidate(1))
+    worker.join()
+    assert verdict == Critique((True, False))
+    assert len(puts) >= 3 and {p.iteration for p in puts} == {1}
+    assert "stale or duplicate" in reasons[0]
+    assert "1 labels for a candidate of 2 segments" in reasons[1]
+    assert reasons[2] is None and "not awaited" in reasons[3]
+    assert critic.shown == 1
+
+
+def test_accept_then_timeout() -> None:
+    critic = RemoteCritic(INFO, lambda b: None, RemoteCriticCfg(0.01, 0.05), threading.Event())
+    timer = threading.Timer(0.02, critic.offer, [CritiqueMsg("s1", "c", 1, True, ())])
+    timer.start()
+    assert critic.review(candidate(1)) == Accept()
+    with pytest.raises(CriticTimeoutError, match=r"iteration 2 within 0\.05 s"):
+        critic.review(candidate(2))
+    assert critic.shown == 2
