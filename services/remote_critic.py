@@ -120,12 +120,12 @@ class RemoteCritic:
         """Take a critique from the wire; the reason it was ignored, or None if it was taken."""
         with self._lock:
             if self._awaiting is None:
-                return f"iteration {critique.iteration} is not awaited (stale or duplicate)"
+                return f"iteration {critique.iteration} is not awaited: stale or duplicate"
             iteration, n_segments = self._awaiting
-            if critique.iteration != iteration or self._answer is not None:
-                return (
-                    f"iteration {critique.iteration} while awaiting {iteration}: stale or duplicate"
-                )
+            if critique.iteration != iteration:
+                return f"iteration {critique.iteration} while awaiting {iteration}: stale"
+            if self._answer is not None:
+                return f"iteration {critique.iteration} already has a critique: duplicate"
             if not critique.accept and len(critique.labels) != n_segments:
                 return f"{len(critique.labels)} labels for a candidate of {n_segments} segments"
             self._answer = critique

@@ -38,9 +38,9 @@ def test_late_critique_is_taken_after_reputs_and_stale_ones_are_ignored() -> Non
     worker.join()
     assert verdict == Critique((True, False))
     assert len(puts) >= 3 and {p.iteration for p in puts} == {1}
-    assert "stale or duplicate" in reasons[0]
+    assert "while awaiting 1: stale" in reasons[0]
     assert "1 labels for a candidate of 2 segments" in reasons[1]
-    assert reasons[2] is None and "not awaited" in reasons[3]
+    assert reasons[2] is None and "duplicate" in reasons[3]
     assert critic.shown == 1
 
 
