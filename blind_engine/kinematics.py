@@ -1,0 +1,282 @@
+"""Batched kinematics of the planning group: the robot as spheres, their centres and Jacobians.
+
+Every collision primitive of the `RobotSpec` (box, cylinder, capsule, sphere) is covered by
+spheres that contain it, so the signed distance of a sphere (field value at its centre minus its
+radius) never exceeds the distance of the primitive it covers. `RobotSpheres.overreach` records,
+per sphere, how far at most the covering reaches beyond its primitive (the covering error).
+Pinocchio does the per-configuration kinematics; sphere centres and their positional Jacobians
+are then assembled for all waypoints at once with numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from blind_engine.robot_model import RobotSpec
+
+
+@dataclass(frozen=True)
+class SphereCfg:
+    """How finely the robot's primitives are covered by spheres."""
+
+    #: target covering error: how far a sphere may reach beyond its primitive, metres
+    max_overreach: float = 0.01
+    #: most spheres per primitive; large primitives (the base) get coarser, larger spheres
+    max_spheres_per_shape: int = 24
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSpheres:
+    """Spheres fixed to the joints of a pinocchio model; shapes (S,) or (S, 3)."""
+
+    #: pinocchio joint index each sphere moves with (0: the fixed base)
+    joint: np.ndarray
+    #: centre in that joint's frame, metres, shape (S, 3)
+    local: np.ndarray
+    #: radius, metres
+    radius: np.ndarray
+    #: covering error of the sphere's primitive (largest reach beyond it), metres
+    overreach: np.ndarray
+    #: link each sphere belongs to
+    link: tuple[str, ...]
+    #: index pairs (P, 2) of spheres on link pairs that are checked for self-collision
+    self_pairs: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of spheres."""
+        return len(self.radius)
+
+
+@dataclass(frozen=True, eq=False)
+class KinematicsBatch:
+    """Sphere centres and world-frame joint Jacobians at M configurations."""
+
+    #: sphere centres, metres, shape (M, S, 3)
+    centres: np.ndarray
+    #: linear part of pinocchio's WORLD Jacobian (velocity of the point at the origin), (M, 3, dof)
+    jv: np.ndarray
+    #: angular part of that Jacobian, (M, 3, dof)
+    jw: np.ndarray
+
+
+def cover_shape(shape: coal.CollisionGeometry, cfg: SphereCfg) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (n, 3) in the shape's frame and radii (n,) of spheres containing a primitive."""
+    if isinstance(shape, coal.Sphere):
+        return np.zeros((1, 3)), np.array([shape.radius])
+    if isinstance(shape, coal.Capsule | coal.Cylinder):
+        r, half = float(shape.radius), float(shape.halfLength)
+        if isinstance(shape, coal.Cylinder) and half < r:
+            return _cover_box(np.array([r, r, half]), cfg)
+        return _cover_axis(r, half, isinstance(shape, coal.Cylinder), cfg)
+    if isinstance(shape, coal.Box):
+        return _cover_box(np.asarray(shape.halfSide, dtype=float), cfg)
+    raise TypeError(f"cannot cover a {type(shape).__name__} with spheres; use primitives")
+
+
+def _cover_axis(
+    r: float, half: float, flat_ends: bool, cfg: SphereCfg
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres of radius r + overreach along the z axis of a cylinder or capsule."""
+    radius = r + cfg.max_overreach
+    reach = np.sqrt(radius**2 - r**2)  # half the spacing that keeps the side covered
+    end = max(half - reach, 0.0) if flat_ends else half
+    count = max(int(np.ceil(end / reach)) + 1, 1) if end > 0 else 1
+    z = np.linspace(-end, end, count)
+    return np.stack([np.zeros(count), np.zeros(count), z], axis=1), np.full(count, radius)
+
+
+def _cover_box(half: np.ndarray, cfg: SphereCfg) -> tuple[np.ndarray, np.ndarray]:
+    """One sphere per boundary cell of a grid over the box, each through its cell's corners."""
+    best = None
+    for cell in np.geomspace(2 * half.max(), 1e-3, 80):
+        n = np.maximum(np.ceil(2 * half / cell).astype(int), 1)
+        c = half / n
+        over = np.linalg.norm(c) - c.min()
+        boundary = np.prod(n) - np.prod(np.maximum(n - 2, 0))
+        if boundary > cfg.max_spheres_per_shape:
+            break
+        best = n
+        if over <= cfg.max_overreach:
+            break
+    n = best if best is not None else np.ones(3, dtype=int)
+    c = half / n
+    idx = np.argwhere(np.ones(n, dtype=bool))
+    keep = np.any((idx == 0) | (idx == n - 1), axis=1)
+    centres = -half + (2 * idx[keep] + 1) * c
+    return centres, np.full(len(centres), np.linalg.norm(c))
+
+
+def shape_overreach(
+    shape: coal.CollisionGeometry, centres: np.ndarray, radii: np.ndarray, samples: int = 2000
+) -> float:
+    """Largest distance from a covering sphere's surface to the primitive, sampled (metres)."""
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(samples, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    worst = 0.0
+    for centre, radius in zip(centres, radii, strict=True):
+        p = centre + radius * d
+        worst = max(worst, float(_distance_outside(shape, p).max()))
+    return worst
+
+
+def _distance_outside(shape: coal.CollisionGeometry, p: np.ndarray) -> np.ndarray:
+    """Distance (n,) from points (n, 3) to a primitive, zero inside."""
+    if isinstance(shape, coal.Sphere):
+        return np.maximum(np.linalg.norm(p, axis=1) - shape.radius, 0.0)
+    if isinstance(shape, coal.Box):
+        return np.linalg.norm(np.maximum(np.abs(p) - np.asarray(shape.halfSide), 0.0), axis=1)
+    radial = np.linalg.norm(p[:, :2], axis=1)
+    if isinstance(shape, coal.Capsule):
+        z = np.clip(p[:, 2], -shape.halfLength, shape.halfLength)
+        return np.maximum(np.hypot(radial, p[:, 2] - z) - shape.radius, 0.0)
+    gap = np.stack(
+        [np.maximum(radial - shape.radius, 0), np.maximum(np.abs(p[:, 2]) - shape.halfLength, 0)]
+    )
+    return np.linalg.norm(gap, axis=0)
+
+
+def cover_robot(robot: RobotSpec, cfg: SphereCfg | None = None) -> RobotSpheres:
+    """Spheres covering every collision primitive of the robot, and its self-collision pairs."""
+    cfg = cfg or SphereCfg()
+    joints, local, radius, over, links = [], [], [], [], []
+    for geom in robot.collision_model.geometryObjects:
+        centres, radii = cover_shape(geom.geometry, cfg)
+        err = shape_overreach(geom.geometry, centres, radii)
+        placement = geom.placement
+        local.append(centres @ placement.rotation.T + placement.translation)
+        radius.append(radii)
+        joints.append(np.full(len(radii), geom.parentJoint))
+        over.append(np.full(len(radii), err))
+        links += [robot.model.frames[geom.parentFrame].name] * len(radii)
+    link_arr = np.array(links)
+    pairs = []
+    for a, b in robot.self_collision_pairs:
+        ia, ib = np.flatnonzero(link_arr == a), np.flatnonzero(link_arr == b)
+        pairs.append(np.stack(np.meshgrid(ia, ib, indexing="ij"), axis=-1).reshape(-1, 2))
+    return RobotSpheres(
+        joint=np.concatenate(joints),
+        local=np.concatenate(local),
+        radius=np.concatenate(radius),
+        overreach=np.concatenate(over),
+        link=tuple(links),
+        self_pairs=np.concatenate(pairs) if pairs else np.zeros((0, 2), dtype=int),
+    )
+
+
+class SphereKinematics:
+    """Sphere centres, their positional Jacobians and the end-effector pose of a `RobotSpec`."""
+
+    def __init__(self, robot: RobotSpec, cfg: SphereCfg | None = None) -> None:
+        self.robot = robot
+        self.spheres = cover_robot(robot, cfg)
+        self._data = robot.model.createData()
+        self._ee = robot.model.getFrameId(robot.ee_frame)
+        model = robot.model
+        #: support[s, k]: joint velocity k moves sphere s
+        support = np.zeros((model.njoints, model.nv), dtype=bool)
+        for j in range(1, model.njoints):
+            for k in model.supports[j][1:]:
+                support[j, model.joints[k].idx_v] = True
+        self.support = support[self.spheres.joint]
+        self._q_idx = [(jt.idx_q, jt.idx_v, jt.nq) for jt in model.joints[1:]]
+        self._axes = _joint_axes(model, self._data)
+
+    def pin_configs(self, qs: np.ndarray) -> np.ndarray:
+        """Pinocchio configurations (M, nq) of group configurations (M, dof)."""
+        qs = np.atleast_2d(qs)
+        out = np.empty((len(qs), self.robot.model.nq))
+        for iq, iv, nq in self._q_idx:
+            if nq == 2:
+                out[:, iq], out[:, iq + 1] = np.cos(qs[:, iv]), np.sin(qs[:, iv])
+            else:
+                out[:, iq] = qs[:, iv]
+        return out
+
+    def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
+        """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
+
+        The chain is replayed in numpy from pinocchio's joint placements and axes: reading
+        pinocchio's per-joint placements from Python costs ~25 us a configuration, far more than
+        the kinematics; tests check the result against `pin.computeJointJacobians`.
+        """
+        model = self.robot.model
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        m, nj = len(qs), model.njoints
+        rot = np.empty((m, nj, 3, 3))
+        pos = np.empty((m, nj, 3))
+        rot[:, 0], pos[:, 0] = np.eye(3), 0.0
+        jv = np.zeros((m, 3, model.nv))
+        jw = np.zeros((m, 3, model.nv))
+        for j in range(1, nj):
+            parent, place = model.parents[j], model.jointPlacements[j]
+            iv = model.joints[j].idx_v
+            axis, prismatic = self._axes[j]
+            base_rot = rot[:, parent] @ place.rotation
+            pos[:, j] = pos[:, parent] + rot[:, parent] @ place.translation
+            world_axis = base_rot @ axis
+            if prismatic:
+                rot[:, j] = base_rot
+                pos[:, j] += world_axis * qs[:, iv, None]
+                jv[:, :, iv] = world_axis
+            else:
+                rot[:, j] = base_rot @ _rotations(axis, qs[:, iv])
+                jv[:, :, iv] = np.cross(pos[:, j], world_axis)
+                jw[:, :, iv] = world_axis
+        s = self.spheres
+        centres = np.einsum("msab,sb->msa", rot[:, s.joint], s.local) + pos[:, s.joint]
+        return KinematicsBatch(centres=centres, jv=jv, jw=jw)
+
+    def normal_rows(
+        self, batch: KinematicsBatch, config: np.ndarray, sphere: np.ndarray, normal: np.ndarray
+    ) -> np.ndarray:
+        """Rows (K, dof): derivative of normal . centre for (config, sphere) index pairs (K,)."""
+        c = batch.centres[config, sphere]
+        rows = np.einsum("ka,kad->kd", normal, batch.jv[config])
+        rows += np.einsum("ka,kad->kd", np.cross(c, normal), batch.jw[config])
+        return rows * self.support[sphere]
+
+    def point_jacobians(
+        self, batch: KinematicsBatch, config: np.ndarray, sphere: np.ndarray
+    ) -> np.ndarray:
+        """Positional Jacobians (K, 3, dof) of sphere centres at (config, sphere) index pairs."""
+        c = batch.centres[config, sphere]
+        jw = batch.jw[config]
+        cross = np.cross(jw, c[:, :, None], axisa=1, axisb=1, axisc=1)
+        return (batch.jv[config] + cross) * self.support[sphere][:, None, :]
+
+    def ee_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """End-effector position (3,), rotation (3, 3), frame Jacobian (6, dof) world-aligned."""
+        model, data = self.robot.model, self._data
+        pq = self.pin_configs(q)[0]
+        pin.computeJointJacobians(model, data, pq)
+        pin.updateFramePlacements(model, data)
+        jac = pin.getFrameJacobian(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
+        frame = data.oMf[self._ee]
+        return frame.translation.copy(), frame.rotation.copy(), jac
+
+
+def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray, bool]]:
+    """Unit axis in its own frame and whether it is prismatic, for every 1-DOF joint."""
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    axes = {}
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nv != 1:
+            raise ValueError(f"joint {model.names[j]!r} has nv={joint.nv}; only 1-DOF joints")
+        column = pin.getJointJacobian(model, data, j, pin.LOCAL)[:, joint.idx_v]
+        prismatic = bool(np.linalg.norm(column[3:]) < 1e-9)
+        axes[j] = (column[:3] if prismatic else column[3:], prismatic)
+    return axes
+
+
+def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotation matrices (M, 3, 3) about a unit axis by angles (M,), Rodrigues' formula."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
