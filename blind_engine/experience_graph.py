@@ -1,0 +1,335 @@
+"""The discrete task model of Sec. V-A: the experience graph G_exp and the MDP G built on it.
+
+G_exp's nodes are time-parameterised waypoints of M trajectories planned on the observed map;
+G adds the problem's start and goal. Transitions are deterministic: an edge is an action.
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from blind_engine.features import FeatureMap, linear_reward
+
+#: planner used to fill G_exp: (start (8,), goal (8,), rng) -> trajectory (T+1, 8), or None if
+#: it failed on the observed map
+TrajectoryPlanner = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray | None]
+#: forward kinematics of the end effector: configs (n, 8) -> positions (n, 3), rotations (n, 3, 3)
+EePoses = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class TaskModel:
+    """A deterministic MDP on a DAG: nodes with end-effector poses, edges (actions) with features.
+
+    Edges are stored sorted by the source's height (longest edge count to the goal), so the
+    exact DP of Q* runs over contiguous slices, one numpy pass per height.
+    """
+
+    #: end-effector position of each node, metres, shape (n, 3)
+    positions: np.ndarray
+    #: end-effector rotation of each node, shape (n, 3, 3), or None (grid cells)
+    rotations: np.ndarray | None
+    #: joint configuration of each node, shape (n, 8), or None (grid cells)
+    configs: np.ndarray | None
+    #: normalised time in [0, 1] of each node, shape (n,), or None (times follow path order)
+    times: np.ndarray | None
+    #: source node of each edge, shape (E,)
+    src: np.ndarray
+    #: destination node of each edge, shape (E,)
+    dst: np.ndarray
+    #: phi(s, a) of each edge, shape (E, k)
+    features: np.ndarray
+    #: names of the feature columns
+    feature_names: tuple[str, ...]
+    #: distance moved along each edge (joint space rad for the graph, metres for the grid), (E,)
+    edge_length: np.ndarray
+    #: fixed reward per unit of edge_length, subtracted so equal-valued paths prefer short ones
+    length_weight: float
+    #: index of the start node
+    start: int
+    #: index of the goal node
+    goal: int
+    #: longest edge count from each node to the goal, shape (n,) (derived)
+    height: np.ndarray = field(init=False, repr=False)
+    #: end of each height's edge slice, shape (max height,) (derived)
+    edge_cuts: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n, E = len(self.positions), len(self.src)
+        if self.features.shape != (E, len(self.feature_names)) or self.dst.shape != (E,):
+            raise ValueError(
+                f"{E} edges need dst ({E},) and features ({E}, {len(self.feature_names)}), "
+                f"got {self.dst.shape} and {self.features.shape}"
+            )
+        if not (0 <= self.start < n and 0 <= self.goal < n):
+            raise ValueError(f"start {self.start} and goal {self.goal} must be nodes of 0..{n - 1}")
+        pairs = self.src.astype(np.int64) * n + self.dst
+        if len(np.unique(pairs)) != E:
+            raise ValueError("edges must be unique (src, dst) pairs")
+        height = _heights(n, self.src, self.dst, self.goal)
+        order = np.lexsort((self.src, height[self.src]))
+        for name in ("src", "dst", "features", "edge_length"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name))[order])
+        object.__setattr__(self, "height", height)
+        h = height[self.src]
+        object.__setattr__(
+            self, "edge_cuts", np.searchsorted(h, np.arange(1, h.max() + 1), side="right")
+        )
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of states."""
+        return len(self.positions)
+
+    @property
+    def n_edges(self) -> int:
+        """Number of actions over all states."""
+        return len(self.src)
+
+    def reward(self, weights: np.ndarray) -> np.ndarray:
+        """Edge rewards (E,): w . phi(s, a) minus length_weight times the edge's length."""
+        return linear_reward(weights, self.features) - self.length_weight * self.edge_length
+
+    def height_slices(self) -> list[slice]:
+        """Edge slices by source height 1, 2, ...: each depends only on earlier ones in DP."""
+        cuts = np.concatenate([[0], self.edge_cuts])
+        return [slice(int(a), int(b)) for a, b in itertools.pairwise(cuts)]
+
+    def edge_ids(self, path: tuple[int, ...]) -> np.ndarray:
+        """Indices of the edges along a node path."""
+        lookup = {
+            (int(s), int(d)): e for e, (s, d) in enumerate(zip(self.src, self.dst, strict=True))
+        }
+        try:
+            return np.array([lookup[(a, b)] for a, b in itertools.pairwise(path)])
+        except KeyError as err:
+            raise ValueError(f"path {path} uses the missing edge {err.args[0]}") from None
+
+
+def _heights(n: int, src: np.ndarray, dst: np.ndarray, goal: int) -> np.ndarray:
+    """Longest edge count from each node to the goal; raises if not a DAG or goal unreachable."""
+    out_deg = np.bincount(src, minlength=n)
+    order = np.argsort(dst, kind="stable")
+    starts = np.searchsorted(dst[order], np.arange(n + 1))
+    height = np.full(n, -1, dtype=np.int64)
+    remaining = out_deg.copy()
+    height[goal] = 0
+    if out_deg[goal]:
+        raise ValueError(f"the goal {goal} must have no out-edges, it has {out_deg[goal]}")
+    frontier, done = [goal], 0
+    while frontier:
+        v = frontier.pop()
+        done += 1
+        for e in order[starts[v] : starts[v + 1]]:
+            u = src[e]
+            height[u] = max(height[u], height[v] + 1)
+            remaining[u] -= 1
+            if remaining[u] == 0:
+                frontier.append(int(u))
+    if done != n:
+        stuck = np.flatnonzero(remaining > 0)[:10]
+        raise ValueError(f"not a DAG whose every node reaches the goal: e.g. nodes {stuck}")
+    return height
+
+
+@dataclass(frozen=True)
+class ExperienceCfg:
+    """How G_exp is made: M problems near the task's, solved from seeded random initialisations."""
+
+    #: trajectories M (the paper: 7 for Box, 10 for Stove)
+    n_trajectories: int = 7
+    #: interior waypoints kept per trajectory, at times k / (K + 1), k = 1..K
+    waypoints: int = 8
+    #: std of the joint perturbation of start_j and goal_j for j >= 1, rad (torso: a tenth, m)
+    perturbation: float = 0.05
+    #: planning attempts allowed per trajectory before giving up on filling all M
+    attempts_per_trajectory: int = 3
+
+
+@dataclass(frozen=True, eq=False)
+class ExperienceGraph:
+    """G_exp: interior waypoints of M trajectories with end-effector poses (Sec. V-A).
+
+    Its out-edges (made with the problem's start and goal in `task_model`) go from waypoint
+    (t_Ai, pi_A(t_Ai)) to, in every trajectory B, the waypoint of smallest time strictly later
+    than t_Ai (the paper allows t_Bk - t_Ai >= 0; strictly later makes G a DAG).
+    """
+
+    #: joint configuration per node, shape (N, 8)
+    configs: np.ndarray
+    #: normalised time in (0, 1) per node, shape (N,)
+    times: np.ndarray
+    #: source trajectory of each node, shape (N,)
+    trajectory_ids: np.ndarray
+    #: end-effector position per node, metres, shape (N, 3)
+    positions: np.ndarray
+    #: end-effector rotation per node, shape (N, 3, 3)
+    rotations: np.ndarray
+    #: the planned trajectories the nodes come from, shape (M, T+1, 8)
+    trajectories: np.ndarray
+
+    def __post_init__(self) -> None:
+        N = len(self.configs)
+        shapes = {
+            "times": (N,),
+            "trajectory_ids": (N,),
+            "positions": (N, 3),
+            "rotations": (N, 3, 3),
+        }
+        for name, shape in shapes.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(
+                    f"{name} must have shape {shape}, got {np.shape(getattr(self, name))}"
+                )
+        if N and not (np.all(self.times > 0) and np.all(self.times < 1)):
+            raise ValueError(
+                f"node times must lie in (0, 1), got {self.times.min()}..{self.times.max()}"
+            )
+
+    def to_npz_bytes(self) -> bytes:
+        """The graph as the bytes of an .npz archive (the caller writes the file)."""
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **{k: getattr(self, k) for k in _FIELDS})
+        return buf.getvalue()
+
+    @classmethod
+    def from_npz_bytes(cls, data: bytes) -> ExperienceGraph:
+        """A graph from the bytes of `to_npz_bytes`."""
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            missing = [k for k in _FIELDS if k not in z.files]
+            if missing:
+                raise ValueError(f"npz archive lacks the arrays {missing}")
+            return cls(**{k: z[k] for k in _FIELDS})
+
+
+_FIELDS = ("configs", "times", "trajectory_ids", "positions", "rotations", "trajectories")
+
+
+def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interior waypoints (K, dof) of a uniformly timed trajectory at times k / (K + 1)."""
+    steps = len(trajectory) - 1
+    times = np.arange(1, waypoints + 1) / (waypoints + 1)
+    s = times * steps
+    i = np.minimum(np.floor(s).astype(int), steps - 1)
+    frac = (s - i)[:, None]
+    return times, (1 - frac) * trajectory[i] + frac * trajectory[i + 1]
+
+
+def build_experience_graph(
+    start: np.ndarray,
+    goal: np.ndarray,
+    plan: TrajectoryPlanner,
+    ee_poses: EePoses,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    cfg: ExperienceCfg,
+    rng: np.random.Generator,
+) -> ExperienceGraph:
+    """CreateGexp (Algorithm 1, line 2): M problems near (start, goal) solved by `plan`.
+
+    Problem j = 0 is the task's own; j >= 1 perturbs start and goal by Gaussian joint noise
+    (cfg.perturbation, a tenth of it on the prismatic torso), clipped to the limits. `plan` gets
+    its own child generator per attempt, so each solve starts from a different initialisation.
+    Failed solves are retried with new problems; raises RuntimeError if none succeeds.
+    """
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    scale = np.full(len(start), cfg.perturbation)
+    scale[0] *= 0.1
+    found: list[np.ndarray] = []
+    for attempt in range(cfg.n_trajectories * cfg.attempts_per_trajectory):
+        if len(found) == cfg.n_trajectories:
+            break
+        s, g = start, goal
+        if attempt > 0:
+            s = np.clip(start + rng.normal(0.0, scale), lower, upper)
+            g = np.clip(goal + rng.normal(0.0, scale), lower, upper)
+        trajectory = plan(s, g, np.random.default_rng(rng.integers(2**63)))
+        if trajectory is not None:
+            found.append(np.asarray(trajectory, dtype=float))
+    if not found:
+        attempts = cfg.n_trajectories * cfg.attempts_per_trajectory
+        raise RuntimeError(
+            f"no trajectory of G_exp found in {attempts} attempts: {start} -> {goal}"
+        )
+    times, configs, ids = [], [], []
+    for j, trajectory in enumerate(found):
+        t, q = discretise(trajectory, cfg.waypoints)
+        times.append(t)
+        configs.append(q)
+        ids.append(np.full(len(t), j))
+    configs_all = np.vstack(configs)
+    positions, rotations = ee_poses(configs_all)
+    return ExperienceGraph(
+        configs=configs_all,
+        times=np.concatenate(times),
+        trajectory_ids=np.concatenate(ids),
+        positions=np.asarray(positions, dtype=float),
+        rotations=np.asarray(rotations, dtype=float),
+        trajectories=np.stack(found),
+    )
+
+
+def experience_edges(
+    times: np.ndarray, trajectory_ids: np.ndarray, start: int, goal: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Edges (src, dst) of G by the paper's rule with strictly later times.
+
+    Node `start` has time 0 and `goal` time 1; both belong to every trajectory, so each node
+    links to the next-later waypoint of every trajectory, or to the goal after its last one.
+    """
+    src, dst = [], []
+    members = [
+        np.flatnonzero(trajectory_ids == b) for b in np.unique(trajectory_ids[trajectory_ids >= 0])
+    ]
+    for u in [start, *np.flatnonzero(trajectory_ids >= 0)]:
+        targets = set()
+        for nodes in members:
+            later = nodes[times[nodes] > times[u]]
+            targets.add(int(later[np.argmin(times[later])]) if len(later) else goal)
+        src.extend([int(u)] * len(targets))
+        dst.extend(sorted(targets))
+    return np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64)
+
+
+def task_model(
+    graph: ExperienceGraph,
+    start: np.ndarray,
+    goal: np.ndarray,
+    start_pose: np.ndarray,
+    goal_pose: np.ndarray,
+    make_features: Callable[[np.ndarray], FeatureMap],
+    length_weight: float,
+) -> TaskModel:
+    """CreateTaskModel (Algorithm 1, line 3): G_exp plus the problem's start and goal.
+
+    start_pose and goal_pose are the end effector's (4, 4) poses there; make_features fits a
+    feature set to the nodes' end-effector positions (n, 3).
+    """
+    N = len(graph.configs)
+    s, g = N, N + 1
+    positions = np.vstack([graph.positions, start_pose[None, :3, 3], goal_pose[None, :3, 3]])
+    rotations = np.concatenate([graph.rotations, start_pose[None, :3, :3], goal_pose[None, :3, :3]])
+    configs = np.vstack([graph.configs, start, goal])
+    times = np.concatenate([graph.times, [0.0, 1.0]])
+    ids = np.concatenate([graph.trajectory_ids, [-1, -1]])
+    src, dst = experience_edges(times, ids, s, g)
+    fmap = make_features(positions)
+    return TaskModel(
+        positions=positions,
+        rotations=rotations,
+        configs=configs,
+        times=times,
+        src=src,
+        dst=dst,
+        features=fmap(positions[src], positions[dst]),
+        feature_names=fmap.names,
+        edge_length=np.linalg.norm(configs[dst] - configs[src], axis=1),
+        length_weight=length_weight,
+        start=s,
+        goal=g,
+    )
