@@ -1,0 +1,119 @@
+"""Algorithm 1's loop with a real rule-based critic on a synthetic task model."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from test_experience_graph import make_graph, make_model, toy_ee
+
+from blind_engine.birl import BirlCfg
+from blind_engine.blind import (
+    BirlLearner,
+    BlindCfg,
+    BlindEpisode,
+    Motion,
+    PenaltyLearner,
+    RandomLearner,
+    path_length,
+)
+from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.experience_graph import ExperienceCfg, TaskModel
+
+STEPS_PER_EDGE = 4
+
+
+class NodeInterpolation:
+    """Follows a path by straight joint-space motions between its nodes' configurations."""
+
+    def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
+        qs = model.configs[list(path)]
+        s = np.linspace(0.0, 1.0, STEPS_PER_EDGE + 1)[:-1, None]
+        parts = [a + s * (b - a) for a, b in itertools.pairwise(qs)]
+        trajectory = np.vstack([*parts, qs[-1:]])
+        steps = tuple((k * STEPS_PER_EDGE, (k + 1) * STEPS_PER_EDGE) for k in range(len(path) - 1))
+        return Motion(True, "interpolated", trajectory, steps, toy_ee(trajectory)[0], ())
+
+
+class BoxCritic:
+    """Bad where the end effector enters an axis-aligned box; accepts a safe candidate."""
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.lower, self.upper = lower, upper
+        self.reviews = 0
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        self.reviews += 1
+        inside = np.all(
+            (candidate.ee_positions >= self.lower) & (candidate.ee_positions <= self.upper), axis=1
+        )
+        labels = tuple(not inside[a : b + 1].any() for a, b in candidate.segment_steps)
+        return Accept() if all(labels) else Critique(labels)
+
+
+def problem() -> TaskModel:
+    graph = make_graph(4, ExperienceCfg(n_trajectories=7, waypoints=6))
+    return make_model(graph, np.full(8, -0.5), np.full(8, 0.5))
+
+
+def first_path_box(model: TaskModel) -> tuple[np.ndarray, np.ndarray]:
+    """A small box around the middle of the first guidance path's end-effector route."""
+    episode = BlindEpisode(
+        model, NodeInterpolation(), PenaltyLearner(model, 1.0), BlindCfg(), np.random.default_rng(0)
+    )
+    mid = episode.propose().ee_positions[12]
+    return mid - 0.06, mid + 0.06
+
+
+@pytest.mark.parametrize("learner_name", ["birl", "penalty"])
+def test_loop_learns_to_avoid_the_box_and_is_accepted(learner_name: str) -> None:
+    model = problem()
+    lower, upper = first_path_box(model)
+    learner = (
+        BirlLearner(model, BirlCfg(chain_length=1000, burn_in=200))
+        if learner_name == "birl"
+        else PenaltyLearner(model, 1.0)
+    )
+    critic = BoxCritic(lower, upper)
+    cfg = BlindCfg(budget=20)
+    result = BlindEpisode(model, NodeInterpolation(), learner, cfg, np.random.default_rng(1)).run(
+        critic
+    )
+    assert result.success, result.status
+    assert 2 <= result.teaching_effort == critic.reviews == len(result.records) <= cfg.budget
+    assert result.records[0].labels is not None and not all(result.records[0].labels)
+    assert result.records[-1].labels is None
+    assert result.path_length == pytest.approx(path_length(result.trajectory))
+    inside = np.all(
+        (toy_ee(result.trajectory)[0] >= lower) & (toy_ee(result.trajectory)[0] <= upper), axis=1
+    )
+    assert not inside.any()
+    if learner_name == "birl":
+        assert result.records[1].weights is not None and np.any(result.records[1].weights != 0)
+        assert result.records[0].learning_time > 0
+
+
+def test_loop_stops_at_the_budget_with_failure() -> None:
+    model = problem()
+    everywhere = BoxCritic(np.full(3, -10.0), np.full(3, 10.0))
+    cfg = BlindCfg(budget=3, birl=BirlCfg(chain_length=300, burn_in=100))
+    episode = BlindEpisode(
+        model, NodeInterpolation(), RandomLearner(model, 1.0), cfg, np.random.default_rng(2)
+    )
+    result = episode.run(everywhere)
+    assert not result.success and result.trajectory is None and result.path_length is None
+    assert result.teaching_effort == 3 == everywhere.reviews
+    assert "budget of 3" in result.status
+    with pytest.raises(RuntimeError, match="propose"):
+        episode.propose()
+
+
+def test_wrong_number_of_labels_is_rejected() -> None:
+    model = problem()
+    episode = BlindEpisode(
+        model, NodeInterpolation(), PenaltyLearner(model, 1.0), BlindCfg(), np.random.default_rng(0)
+    )
+    candidate = episode.propose()
+    with pytest.raises(ValueError, match="labels for a candidate with"):
+        episode.tell(Critique((True,) * (candidate.n_segments + 1)))
