@@ -1,0 +1,107 @@
+"""What the robot observed: a real OctoMap (binary `.bt` bytes) with the camera pose and metadata.
+
+`Observation.to_grid` decodes the OctoMap into the planner's three-state `OccupancyGrid` over the
+robot's reachable workspace; `Observation.to_coal` gives the occupied voxels as coal geometry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import octomap
+
+from blind_engine.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+
+#: default OctoMap voxel size, metres (MotionBenchMaker's box scene uses 0.025; REFERENCE.md)
+RESOLUTION = 0.025
+#: default grid bounds ((x, y, z) min, (x, y, z) max), metres: what Fetch's arm can reach from
+#: its fixed base (torso up to 0.386 m, arm ~1.1 m from the shoulder), plus the Stove's variations
+WORKSPACE_BOUNDS: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+    (-0.4, -1.3, 0.0),
+    (1.6, 1.3, 2.1),
+)
+
+
+def build_octomap(
+    points: np.ndarray, origin: np.ndarray, resolution: float, max_range: float
+) -> bytes:
+    """OctoMap `.bt` bytes of one scan: beams from `origin` to each point (n, 3) of the cloud.
+
+    Cells a beam crosses become free, cells holding an end point occupied (octomap's
+    `insertPointCloud`, occupied preferred over free); everything else stays unknown.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    tree = octomap.OcTree(resolution)
+    if len(points):
+        tree.insertPointCloud(points, np.asarray(origin, dtype=np.float64), maxrange=max_range)
+    return bytes(tree.writeBinary())
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One depth scan fused into an OctoMap, as the planner receives it."""
+
+    #: OctoMap binary (`.bt`) bytes: occupied, free and (by absence) unknown space
+    octomap: bytes
+    #: pose of the camera frame (x forward, y left, z up) in base_link, 4x4
+    camera_pose: np.ndarray
+    #: voxel size, metres
+    resolution: float
+    #: sequence number of the observation
+    seq: int = 0
+    #: time stamp, seconds (given by the caller, so equal inputs give equal observations)
+    stamp: float = 0.0
+    #: sensor and scene facts (task, variation, image size, focal length, range, points)
+    metadata: Mapping[str, str | int | float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        pose = np.array(self.camera_pose, dtype=float)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"camera_pose must be a finite 4x4 matrix, got {self.camera_pose!r}")
+        if not (np.isfinite(self.resolution) and self.resolution > 0):
+            raise ValueError(f"resolution must be positive, got {self.resolution!r}")
+        if self.seq < 0:
+            raise ValueError(f"seq must be >= 0, got {self.seq}")
+        pose.flags.writeable = False
+        object.__setattr__(self, "camera_pose", pose)
+        object.__setattr__(self, "octomap", bytes(self.octomap))
+        object.__setattr__(self, "metadata", dict(self.metadata))
+
+    def tree(self) -> octomap.OcTree:
+        """The decoded OctoMap."""
+        tree = octomap.OcTree(self.resolution)
+        if not tree.readBinary(self.octomap):
+            raise ValueError(f"octomap bytes do not decode ({len(self.octomap)} bytes)")
+        return tree
+
+    def to_grid(
+        self,
+        bounds: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE_BOUNDS,
+    ) -> OccupancyGrid:
+        """The OctoMap as a FREE / OCCUPIED / UNKNOWN grid over `bounds` (voxels aligned to it)."""
+        res = self.resolution
+        low = np.floor(np.asarray(bounds[0], dtype=float) / res + 1e-9)
+        high = np.ceil(np.asarray(bounds[1], dtype=float) / res - 1e-9)
+        if np.any(high <= low):
+            raise ValueError(f"bounds must have min < max on every axis, got {bounds!r}")
+        shape = (high - low).astype(np.int64)
+        states = np.full(tuple(shape), UNKNOWN, dtype=np.uint8)
+        tree = self.tree()
+        threshold = tree.getOccupancyThres()
+        for leaf in tree.begin_leafs():
+            size = leaf.getSize()
+            first = np.rint((np.asarray(leaf.getCoordinate()) - size / 2) / res) - low
+            lo = np.clip(first, 0, shape).astype(np.int64)
+            hi = np.clip(first + round(size / res), 0, shape).astype(np.int64)
+            if np.any(hi <= lo):
+                continue
+            state = OCCUPIED if leaf.getOccupancy() > threshold else FREE
+            states[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = state
+        return OccupancyGrid(origin=low * res, resolution=res, states=states)
+
+    def to_coal(self) -> coal.OcTree:
+        """The occupied voxels as a coal OcTree, for exact distance queries to what was seen."""
+        return coal.makeOctree(self.to_grid().occupied_points(), self.resolution)

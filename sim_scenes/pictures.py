@@ -1,0 +1,140 @@
+"""Pictures of a scene: side (x-z) and top (x-y) views of the full world and what was observed.
+
+Sensed solids are filled, unsensed (glass) solids are hatched with dashed outlines, hazards are
+orange and cross-hatched, observed occupied voxels are dark dots, the arm at start and goal is
+drawn through its joint origins with the gripper's approach axis as an arrow.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
+from matplotlib.axes import Axes
+from matplotlib.patches import Polygon
+from scipy.spatial import ConvexHull
+
+from blind_engine.occupancy import OccupancyGrid
+from sim_scenes.robot import planning_spec
+from sim_scenes.scene_spec import Scene
+
+#: the two views: (name, horizontal axis, vertical axis)
+VIEWS: tuple[tuple[str, int, int], ...] = (("side (x-z)", 0, 2), ("top (x-y)", 0, 1))
+_AXIS_NAMES = "xyz"
+
+
+def corners(half: np.ndarray, pose: np.ndarray, cylinder: bool = False) -> np.ndarray:
+    """World points (n, 3) outlining a box (8 corners) or a z-cylinder (two 24-gons)."""
+    if cylinder:
+        angle = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        ring = np.c_[half[0] * np.cos(angle), half[1] * np.sin(angle)]
+        local = np.r_[np.c_[ring, -half[2] * np.ones(24)], np.c_[ring, half[2] * np.ones(24)]]
+    else:
+        local = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * half
+    return local @ pose[:3, :3].T + pose[:3, 3]
+
+
+def _outline(ax: Axes, points: np.ndarray, h: int, v: int, **style: object) -> None:
+    flat = points[:, [h, v]]
+    hull = ConvexHull(flat)
+    ax.add_patch(Polygon(flat[hull.vertices], closed=True, **style))
+
+
+def arm_points(scene: Scene, q: np.ndarray) -> np.ndarray:
+    """Joint origins and the gripper frame (n, 3) of the arm at configuration q, base to tip."""
+    robot = planning_spec(head=scene.head)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.to_pin(q))
+    joints = [data.oMi[j].translation for j in range(1, robot.model.njoints)]
+    tip = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation
+    return np.array([*joints, tip])
+
+
+def _draw_view(
+    ax: Axes, scene: Scene, grid: OccupancyGrid | None, h: int, v: int, title: str
+) -> None:
+    for solid in scene.solids:
+        points = corners(solid.half_extents(), solid.pose, solid.shape == "cylinder")
+        colour = solid.colour
+        if solid.sensed:
+            style = dict(facecolor=(*colour, 0.35), edgecolor=colour, linewidth=0.8)
+        else:
+            style = dict(
+                facecolor=(*colour, 0.08),
+                edgecolor=colour,
+                linewidth=1.0,
+                linestyle="--",
+                hatch="//",
+            )
+        _outline(ax, points, h, v, **style)
+    for hazard in scene.hazards:
+        points = corners(hazard.size / 2, hazard.pose)
+        _outline(
+            ax,
+            points,
+            h,
+            v,
+            facecolor=(*hazard.colour, 0.25),
+            edgecolor=hazard.colour,
+            linewidth=1.5,
+            hatch="xx",
+        )
+    if grid is not None:
+        occupied = grid.occupied_points()
+        ax.scatter(occupied[:, h], occupied[:, v], s=1.5, c="k", alpha=0.5, linewidths=0)
+    for label, q, pose, colour in (
+        ("start", scene.start_q, scene.start_pose, "tab:green"),
+        ("goal", scene.goal_q, scene.goal_pose, "tab:red"),
+    ):
+        arm = arm_points(scene, q)
+        ax.plot(
+            arm[:, h],
+            arm[:, v],
+            "-o",
+            color=colour,
+            markersize=2.5,
+            linewidth=1.5,
+            label=f"arm at {label}",
+        )
+        tip, approach = pose[:3, 3], pose[:3, 0] * 0.12
+        ax.annotate(
+            "",
+            xy=(tip[h] + approach[h], tip[v] + approach[v]),
+            xytext=(tip[h], tip[v]),
+            arrowprops=dict(arrowstyle="->", color=colour, linewidth=1.5),
+        )
+        ax.plot(tip[h], tip[v], "*", color=colour, markersize=11, label=f"gripper at {label}")
+    ax.set_title(title)
+    ax.set_xlabel(f"{_AXIS_NAMES[h]} (m)")
+    ax.set_ylabel(f"{_AXIS_NAMES[v]} (m)")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.grid(True, linewidth=0.3)
+
+
+def draw_scene(scene: Scene, path: Path, grid: OccupancyGrid | None = None) -> Path:
+    """Write a PNG of the scene's side and top views (and the observed occupied voxels)."""
+    fig, axes = plt.subplots(1, 2, figsize=(14, 6.5))
+    for ax, (title, h, v) in zip(axes, VIEWS, strict=True):
+        _draw_view(ax, scene, grid, h, v, title)
+        ax.plot([0], [0], "k+", markersize=10)
+    axes[0].legend(loc="upper left", fontsize=7)
+    unsensed = ", ".join(s.name for s in scene.solids if not s.sensed) or "none"
+    hazards = ", ".join(h.name for h in scene.hazards) or "none"
+    fig.suptitle(
+        f"{scene.task}, variation {scene.variation}: filled = sensed, hatched = unsensed "
+        f"({unsensed}); orange = hazard ({hazards}); dots = observed occupied voxels",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
