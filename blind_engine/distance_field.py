@@ -43,7 +43,7 @@ class DistanceField:
         #: centre of voxel (0, 0, 0) of the padded grid, metres
         self.first_centre = grid.origin + (0.5 - pad) * res
         self.shape = occupied.shape
-        self.values = _signed_distance(occupied, res)
+        self.values, self._nearest = _signed_distance(occupied, res)
 
     @property
     def upper_centre(self) -> np.ndarray:
@@ -84,30 +84,57 @@ class DistanceField:
         gy = (c10 - c00) + fz * ((c11 - c01) - (c10 - c00))
         gz = c1 - c0
         grad = np.stack([gx, gy, gz], axis=1) / self.resolution
+        flat = np.linalg.norm(grad, axis=1) < 0.5
+        if np.any(flat):
+            grad[flat] = self._box_direction(clamped[flat])
         away = outside > 0
         if np.any(away):
             grad[away] = (p[away] - clamped[away]) / outside[away, None]
         return value.reshape(lead), grad.reshape((*lead, 3))
+
+    def _box_direction(self, points: np.ndarray) -> np.ndarray:
+        """Unit direction of increasing distance from the nearest voxel box of the other kind.
+
+        Where trilinear values are flat (inside walls two voxels thick) their gradient vanishes;
+        the nearest box found by the transform still says which way is out.
+        """
+        idx = np.clip(
+            np.floor((points - self.first_centre) / self.resolution + 0.5).astype(np.int64),
+            0,
+            np.array(self.shape) - 1,
+        )
+        if self._nearest is None:
+            return np.zeros_like(points)
+        other = self._nearest[:, idx[:, 0], idx[:, 1], idx[:, 2]].T
+        centre = self.first_centre + other * self.resolution
+        h = 0.5 * self.resolution
+        closest = np.clip(points, centre - h, centre + h)
+        inside = self.values[idx[:, 0], idx[:, 1], idx[:, 2]] < 0
+        d = np.where(inside[:, None], closest - points, points - closest)
+        d += np.where(inside[:, None], 1e-9 * (centre - points), 0.0)
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) at points (..., 3)."""
         return self.query(points)[0]
 
 
-def _signed_distance(occupied: np.ndarray, res: float) -> np.ndarray:
-    """Exact distance from each voxel centre to the nearest voxel box of the other kind, signed."""
+def _signed_distance(occupied: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed distance from each voxel centre to the nearest voxel box of the other kind, and
+    that box's index (3, nx, ny, nz); None when the grid holds one kind only."""
     if not occupied.any():
-        return np.full(occupied.shape, FAR)
-    out = _distance_to_boxes(~occupied, res)
+        return np.full(occupied.shape, FAR), None
     if occupied.all():
-        return np.full(occupied.shape, -FAR)
-    inside = _distance_to_boxes(occupied, res)
-    return np.where(occupied, -inside, out)
+        return np.full(occupied.shape, -FAR), None
+    out, near_out = _distance_to_boxes(~occupied, res)
+    inside, near_in = _distance_to_boxes(occupied, res)
+    return np.where(occupied, -inside, out), np.where(occupied, near_in, near_out)
 
 
-def _distance_to_boxes(mask: np.ndarray, res: float) -> np.ndarray:
-    """Distance from the centres where mask is true to the nearest voxel box where it is false."""
+def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from the centres where mask is true to the nearest voxel box where it is false,
+    and the index of that voxel."""
     _, nearest = ndimage.distance_transform_edt(mask, return_indices=True)
     grid = np.indices(mask.shape)
     gap = np.maximum(np.abs(grid - nearest) * res - 0.5 * res, 0.0)
-    return np.sqrt(np.sum(gap**2, axis=0))
+    return np.sqrt(np.sum(gap**2, axis=0)), nearest.astype(np.int32)
