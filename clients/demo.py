@@ -1,0 +1,174 @@
+"""`blind demo`: world, planner and oracle critic as separate processes, one Box solve, stop all.
+
+Everything runs in zenoh peer mode on loopback: the world listens on a free port of
+127.0.0.1, the others listen on any free port and connect to it (gossip joins them into a mesh),
+multicast scouting is off. No router, no daemon. Each child is ended with SIGTERM (and, should
+the demo itself die, by the kernel: PR_SET_PDEATHSIG), then SIGKILL if it does not leave.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import IO
+
+#: Linux prctl option: signal the child when its parent dies
+PR_SET_PDEATHSIG = 1
+
+
+def free_port() -> int:
+    """A TCP port of 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _die_with_parent() -> None:
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def spawn(args: list[str], log: IO[bytes] | int | None) -> subprocess.Popen:
+    """Start `blind ARGS...` as a child that the kernel ends if this process dies first."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "clients.cli", *args],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        env=env,
+        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+    )
+
+
+def stop(children: list[subprocess.Popen], timeout: float = 15.0) -> list[int | None]:
+    """SIGTERM every child, wait up to timeout s, SIGKILL the rest; their exit codes."""
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + timeout
+    for child in children:
+        try:
+            child.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait(5.0)
+    return [child.returncode for child in children]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add `blind demo`."""
+    parser = subparsers.add_parser("demo", help="world + planner + oracle: solve Box, stop all")
+    parser.add_argument("--task", default="box", help="task of the world")
+    parser.add_argument("--variation", type=int, default=0, help="variation, 0 nominal")
+    parser.add_argument("--method", default="blind", help="planning method")
+    parser.add_argument("--seed", type=int, default=0, help="session seed")
+    parser.add_argument("--out", default="demo-out", help="folder for record, picture, logs")
+    parser.add_argument("--port", type=int, default=0, help="world's port (default: a free one)")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds for the solve")
+    parser.add_argument("--json", action="store_true", help="last stdout line: result as JSON")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the three services, solve once through them, print the result, stop them."""
+    from clients.solve_cmd import describe, find_planner, solve_remote, write_record
+    from services.messages import SolveRequest
+    from services.zenoh_config import ANY_LOOPBACK, Keys, RemoteError, ZenohCfg, open_session
+
+    out = Path(args.out)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    hub = f"tcp/127.0.0.1:{args.port or free_port()}"
+    prefix = f"blind-demo-{os.getpid()}"  # a private prefix: other systems on the host stay apart
+    world = f"{args.task}{args.variation}"
+    common = ["--prefix", prefix, "--listen", ANY_LOOPBACK, "--connect", hub]
+    roles = {
+        "world": [
+            "world",
+            "--id",
+            world,
+            "--task",
+            args.task,
+            "--variation",
+            str(args.variation),
+            "--prefix",
+            prefix,
+            "--listen",
+            hub,
+        ],
+        "planner": ["planner", "--id", "planner", *common],
+        "oracle": ["critic", "oracle", "--id", "oracle", "--world", world, *common],
+    }
+    children: list[subprocess.Popen] = []
+    logs = []
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    started = time.monotonic()
+    try:
+        for name, argv in roles.items():
+            log = open(out / "logs" / f"{name}.log", "wb")  # noqa: SIM115 (closed below)
+            logs.append(log)
+            children.append(spawn(argv, log))
+        print(
+            f"started world, planner and oracle (pids {[c.pid for c in children]}), "
+            f"peers on {hub}, logs in {out / 'logs'}",
+            flush=True,
+        )
+        keys = Keys(prefix)
+        with open_session(ZenohCfg(listen=(ANY_LOOPBACK,), connect=(hub,), prefix=prefix)) as zs:
+            try:
+                planner = find_planner(zs, keys, timeout=120.0)
+                request = SolveRequest(world, "oracle", args.method, 20, args.seed, "")
+                record = solve_remote(
+                    zs,
+                    keys,
+                    request,
+                    planner,
+                    args.timeout,
+                    lambda e: print(describe(e), flush=True),
+                )
+                paths = write_record(zs, keys, record, out)
+            except RemoteError as err:
+                print(f"demo failed: {err}; see the logs in {out / 'logs'}", flush=True)
+                if args.json:
+                    print(
+                        json.dumps(
+                            {
+                                "status": f"error: {err}",
+                                "accepted": False,
+                                "success": False,
+                                "teaching_effort": 0,
+                                "path_length": 0.0,
+                                "session": "",
+                            }
+                        )
+                    )
+                return 2
+        result = record.result
+        assert result is not None
+        print(
+            f"teaching effort: {result.teaching_effort}\nsuccess: {result.success} "
+            f"({result.status})\npath length: {result.path_length:.2f} rad\n"
+            f"picture: {paths.get('picture', 'none')}\nrecord: {paths['record']}\n"
+            f"logs: {out / 'logs'}\nwall time: {time.monotonic() - started:.1f} s",
+            flush=True,
+        )
+    except KeyboardInterrupt:
+        print("interrupted; stopping the services", flush=True)
+        return 130
+    finally:
+        codes = stop(children)
+        for log in logs:
+            log.close()
+        signal.signal(signal.SIGTERM, previous)
+        if any(code not in (0, -signal.SIGTERM) for code in codes):
+            print(f"services exited with {codes}; see {out / 'logs'}", flush=True)
+    if args.json:
+        print(json.dumps({**result.summary(), **paths}), flush=True)
+    return 0 if result.success else 1

@@ -1,0 +1,354 @@
+"""`blind planner`: serves BLIND sessions over zenoh, several at once (docs/protocol.md).
+
+Each session runs one `Method` (Algorithm 1 or a baseline) in its own thread against a
+`RemoteCritic`; the planner answers `solve` and `status` queries and takes critiques from
+`{p}/session/*/critique`. A bad request gets an error reply, a bad critique a log line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import secrets
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from services.messages import (
+    CritiqueMsg,
+    MessageError,
+    Observation,
+    ProblemMsg,
+    ResultMsg,
+    SolveReply,
+    SolveRequest,
+    StatusMsg,
+    decode,
+    encode,
+)
+from services.remote_critic import RemoteCritic, RemoteCriticCfg, SessionInfo
+from services.zenoh_config import (
+    Keys,
+    RemoteError,
+    add_zenoh_args,
+    cfg_from_args,
+    open_session,
+    query,
+    reply_with,
+    stop_on_signals,
+)
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from blind_engine.blind import EpisodeResult
+    from blind_engine.robot_model import RobotSpec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlannerCfg:
+    """How the planner serves sessions."""
+
+    critic: RemoteCriticCfg = field(default_factory=RemoteCriticCfg)
+    #: seconds to wait for the world's problem and observation
+    world_timeout: float = 60.0
+    #: seconds a finished session's status stays answerable
+    keep: float = 600.0
+    #: sessions run at once; more are refused with an error reply
+    max_sessions: int = 8
+
+    def __post_init__(self) -> None:
+        if self.max_sessions < 1 or self.world_timeout <= 0 or self.keep < 0:
+            raise ValueError(
+                f"need max_sessions >= 1, world_timeout > 0, keep >= 0, got "
+                f"{self.max_sessions}, {self.world_timeout}, {self.keep}"
+            )
+
+
+@dataclass
+class SessionRun:
+    """The planner's record of one session."""
+
+    request: SolveRequest
+    critic: RemoteCritic
+    started: float
+    result: ResultMsg | None = None
+    finished: float = 0.0
+
+
+@lru_cache(maxsize=8)
+def robot_for_head(head: tuple[float, float]) -> RobotSpec:
+    """The planning group's RobotSpec with the head at (pan, tilt); cached per head."""
+    from sim_scenes.robot import planning_spec
+
+    return planning_spec(head=head)
+
+
+class PlannerService:
+    """Sessions of one planner process and the zenoh callbacks that feed them."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, ident: str, cfg: PlannerCfg) -> None:
+        self.session = session
+        self.keys = keys
+        self.ident = ident
+        self.cfg = cfg
+        self.stop = threading.Event()
+        self.runs: dict[str, SessionRun] = {}
+        self._lock = threading.Lock()
+        self._threads: list[threading.Thread] = []
+        self._count = 0
+
+    def declare(self) -> list[object]:
+        """Declare the solve and status queryables and the critique subscriber."""
+        return [
+            self.session.declare_queryable(self.keys.solve(self.ident), self._on_solve),
+            self.session.declare_queryable(self.keys.session("*", "status"), self._on_status),
+            self.session.declare_subscriber(self.keys.session("*", "critique"), self._on_critique),
+        ]
+
+    def _on_solve(self, query_: zenoh.Query) -> None:
+        reply_with(query_, lambda: self.start(query_), "solve")
+
+    def _on_status(self, query_: zenoh.Query) -> None:
+        reply_with(
+            query_, lambda: self.status(self.keys.session_of(str(query_.key_expr))), "status"
+        )
+
+    def _on_critique(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            sid = self.keys.session_of(key)
+            critique = decode(CritiqueMsg, sample.payload.to_bytes())
+            if critique.session != sid:
+                raise MessageError(f"session {critique.session!r} put on the key of {sid!r}")
+        except (MessageError, ValueError) as err:
+            log.warning("bad critique on %s: %s", key, err)
+            return
+        with self._lock:
+            run = self.runs.get(sid)
+        if run is None:
+            log.warning(
+                "critique on %s for unknown session %s (from %s)", key, sid, critique.critic
+            )
+            return
+        reason = run.critic.offer(critique)
+        if reason is None:
+            verdict = "accept" if critique.accept else f"{critique.labels.count(False)} bad"
+            log.info(
+                "session %s iteration %d: %s from %s",
+                sid,
+                critique.iteration,
+                verdict,
+                critique.critic,
+            )
+        else:
+            log.info("ignored critique on %s from %s: %s", key, critique.critic, reason)
+
+    def start(self, query_: zenoh.Query) -> SolveReply:
+        """Check a solve request and start its session; the reply names the session."""
+        from blind_engine.methods import METHODS
+
+        if query_.payload is None:
+            raise MessageError("solve needs a SolveRequest payload, got none")
+        request = decode(SolveRequest, query_.payload.to_bytes())
+        if request.method not in METHODS:
+            raise ValueError(f"method must be one of {sorted(METHODS)}, got {request.method!r}")
+        with self._lock:
+            self._prune()
+            active = sum(r.result is None for r in self.runs.values())
+            if active >= self.cfg.max_sessions or self.stop.is_set():
+                raise RemoteError(
+                    f"planner {self.ident} is serving {active} of {self.cfg.max_sessions} "
+                    f"sessions{' and stopping' if self.stop.is_set() else ''}; try another"
+                )
+            self._count += 1
+            sid = f"{self.ident}-{self._count}-{secrets.token_hex(3)}"
+            info = SessionInfo(
+                sid, request.world, request.critic, self.ident, request.method, request.budget, ()
+            )
+            critic_key = self.keys.session(sid, "candidate")
+            critic = RemoteCritic(
+                info,
+                lambda payload: self.session.put(critic_key, payload),
+                self.cfg.critic,
+                self.stop,
+            )
+            self.runs[sid] = SessionRun(request, critic, time.monotonic())
+        thread = threading.Thread(target=self._serve, args=(sid,), name=sid, daemon=True)
+        self._threads.append(thread)
+        thread.start()
+        log.info(
+            "session %s: %s on %s, critic %s, budget %d, seed %d",
+            sid,
+            request.method,
+            request.world,
+            request.critic,
+            request.budget,
+            request.seed,
+        )
+        return SolveReply(sid, self.ident)
+
+    def status(self, sid: str) -> StatusMsg:
+        """Where session sid is; KeyError for a session this planner does not know."""
+        with self._lock:
+            run = self.runs.get(sid)
+        if run is None:
+            raise KeyError(f"planner {self.ident} has no session {sid!r}")
+        state = "running" if run.result is None else "finished"
+        return StatusMsg(sid, state, run.critic.iteration, run.result)
+
+    def _prune(self) -> None:
+        now = time.monotonic()
+        for sid in [
+            s for s, r in self.runs.items() if r.result and now - r.finished > self.cfg.keep
+        ]:
+            del self.runs[sid]
+
+    def _serve(self, sid: str) -> None:
+        """Run one session to its end and put its result; never raises."""
+        run = self.runs[sid]
+        request = run.request
+        try:
+            outcome = self._solve(run)
+            trajectory = (
+                np.zeros((0, 8)) if outcome.trajectory is None else np.asarray(outcome.trajectory)
+            )
+            fields = dict(
+                status=outcome.status,
+                success=bool(outcome.success),
+                accepted=any(r.labels is None for r in outcome.records),
+                teaching_effort=int(
+                    run.critic.shown if outcome.teaching_effort is None else outcome.teaching_effort
+                ),
+                path_length=float(outcome.path_length or 0.0),
+                iterations=len(outcome.records),
+                trajectory=trajectory,
+            )
+        except Exception as err:  # the session ends with its reason; the planner keeps serving
+            if not isinstance(err, (RemoteError, MessageError, ValueError, RuntimeError)):
+                log.exception("session %s failed", sid)
+            fields = dict(
+                status=str(err) or type(err).__name__,
+                success=False,
+                accepted=False,
+                teaching_effort=run.critic.shown,
+                path_length=0.0,
+                iterations=run.critic.shown,
+                trajectory=np.zeros((0, 8)),
+            )
+        result = ResultMsg(
+            session=sid,
+            world=request.world,
+            planner=self.ident,
+            method=request.method,
+            wall_time=time.monotonic() - run.started,
+            **fields,
+        )
+        with self._lock:
+            run.result = result
+            run.finished = time.monotonic()
+        self.session.put(self.keys.session(sid, "result"), encode(result))
+        log.info(
+            "session %s ended: %s, teaching effort %d, path length %.2f rad, %.1f s "
+            "(%.1f s waiting for critiques)",
+            sid,
+            result.status,
+            result.teaching_effort,
+            result.path_length,
+            result.wall_time,
+            run.critic.waited,
+        )
+
+    def _solve(self, run: SessionRun) -> EpisodeResult:
+        """Fetch the world's problem and map, and run the method against the remote critic."""
+        from blind_engine.methods import make_method
+
+        from blind_engine.blind import Problem
+        from blind_engine.occupancy import OccupancyGrid
+
+        request = run.request
+        problem = self._fetch(request.world, "problem", ProblemMsg)
+        observation = self._fetch(request.world, "observation", Observation)
+        run.critic.info = SessionInfo(
+            run.critic.info.session,
+            request.world,
+            request.critic,
+            self.ident,
+            request.method,
+            request.budget,
+            problem.joint_names,
+        )
+        grid = OccupancyGrid(
+            observation.grid_origin, observation.resolution, observation.grid_states
+        )
+        robot = robot_for_head((float(problem.head[0]), float(problem.head[1])))
+        method = make_method(
+            request.method, robot, budget=request.budget, features=request.features or None
+        )
+        return method.run(
+            Problem(start=problem.start_q, goal=problem.goal_q, grid=grid, task=problem.task),
+            run.critic,
+            np.random.default_rng(request.seed),
+        )
+
+    def _fetch(self, world: str, what: str, cls: type) -> object:
+        """Query a world's problem or observation, retrying until world_timeout."""
+        deadline = time.monotonic() + self.cfg.world_timeout
+        while True:
+            try:
+                return query(self.session, self.keys.world(world, what), cls, timeout=5.0)
+            except RemoteError as err:
+                if self.stop.is_set() or time.monotonic() > deadline:
+                    raise RemoteError(f"world {world!r} did not answer: {err}") from err
+                self.stop.wait(0.5)
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        """Stop the sessions (each ends with a result) and wait for their threads."""
+        self.stop.set()
+        for thread in self._threads:
+            thread.join(timeout)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add `blind planner`."""
+    parser = subparsers.add_parser("planner", help="serve BLIND sessions over zenoh")
+    parser.add_argument("--repeat", type=float, default=1.0, help="seconds between re-puts")
+    parser.add_argument(
+        "--critic-timeout", type=float, default=600.0, help="seconds to wait for one critique"
+    )
+    parser.add_argument("--world-timeout", type=float, default=60.0, help="seconds for the world")
+    parser.add_argument("--keep", type=float, default=600.0, help="seconds to keep results")
+    parser.add_argument("--max-sessions", type=int, default=8, help="sessions served at once")
+    add_zenoh_args(parser, "planner")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve sessions until SIGINT or SIGTERM."""
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s planner {args.id} %(message)s")
+    cfg = cfg_from_args(args)
+    planner_cfg = PlannerCfg(
+        critic=RemoteCriticCfg(args.repeat, args.critic_timeout),
+        world_timeout=args.world_timeout,
+        keep=args.keep,
+        max_sessions=args.max_sessions,
+    )
+    keys = Keys(cfg.prefix)
+    stop = stop_on_signals()
+    with open_session(cfg) as session:
+        service = PlannerService(session, keys, args.id, planner_cfg)
+        handles = service.declare()
+        token = session.liveliness().declare_token(keys.alive("planner", args.id))
+        print("ready", flush=True)
+        stop.wait()
+        token.undeclare()
+        service.shutdown()
+        for handle in handles:
+            handle.undeclare()
+    return 0
