@@ -1,0 +1,320 @@
+"""BLIND and the baselines of Tables I and II behind one `Method` interface.
+
+| name            | task model        | motion from the guidance | reward update     |
+|-----------------|-------------------|--------------------------|-------------------|
+| blind           | experience graph  | Guided TrajOpt           | BIRL              |
+| grid_gto        | workspace grid    | Guided TrajOpt           | BIRL              |
+| graph_cartesian | experience graph  | Cartesian planner (IK)   | BIRL              |
+| grid_cartesian  | workspace grid    | Cartesian planner (IK)   | BIRL ([9]-ext.)   |
+| pblind          | experience graph  | Guided TrajOpt           | constant penalty  |
+| rblind          | experience graph  | Guided TrajOpt           | random weights    |
+| trajopt         | none              | TrajOpt, random init     | none (one shot)   |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from blind_engine.blind import (
+    BirlLearner,
+    BlindCfg,
+    BlindEpisode,
+    EpisodeResult,
+    IterationRecord,
+    Motion,
+    PenaltyLearner,
+    RandomLearner,
+    RewardLearner,
+    path_length,
+)
+from blind_engine.cartesian import CartesianCfg, CartesianPlanner
+from blind_engine.critique import Accept, Candidate, Critic
+from blind_engine.distance_field import DistanceField
+from blind_engine.experience_graph import (
+    ExperienceGraph,
+    TaskModel,
+    build_experience_graph,
+    task_model,
+)
+from blind_engine.features import make_features
+from blind_engine.grid_model import GridCfg, grid_task_model
+from blind_engine.guidance import make_guidance
+from blind_engine.guided_trajopt import GuidedTrajOpt, PoseTarget
+from blind_engine.occupancy import OccupancyGrid
+from blind_engine.robot_model import RobotSpec
+from blind_engine.trajopt import TrajOpt, TrajOptCfg, random_initial_trajectory
+
+METHOD_NAMES: tuple[str, ...] = (
+    "blind",
+    "grid_gto",
+    "graph_cartesian",
+    "grid_cartesian",
+    "pblind",
+    "rblind",
+    "trajopt",
+)
+
+
+@dataclass(frozen=True)
+class MethodCfg:
+    """Settings of every method: Algorithm 1's, TrajOpt's, the grid's and the IK planner's."""
+
+    blind: BlindCfg = field(default_factory=BlindCfg)
+    trajopt: TrajOptCfg = field(default_factory=TrajOptCfg)
+    grid: GridCfg = field(default_factory=GridCfg)
+    cartesian: CartesianCfg = field(default_factory=CartesianCfg)
+    #: G_exp's random via points are drawn within this many rad (m for the torso) of the
+    #: joint-space midpoint of start and goal, inside the limits
+    via_spread: float = 0.8
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One motion planning problem on the robot's observed map."""
+
+    #: start configuration, shape (8,)
+    start: np.ndarray
+    #: goal configuration, shape (8,)
+    goal: np.ndarray
+    #: the observed map
+    grid: OccupancyGrid
+    #: task name ("box", "stove", ...): picks M and the paper's feature set
+    task: str
+    #: a G_exp planned earlier in the same world, reused as Algorithm 1 allows; None: plan one
+    experience: ExperienceGraph | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("start", "goal"):
+            q = np.asarray(getattr(self, name), dtype=float)
+            if q.ndim != 1 or not np.all(np.isfinite(q)):
+                raise ValueError(f"{name} must be a finite (dof,) configuration, got {q!r}")
+            object.__setattr__(self, name, q)
+
+
+class Method(Protocol):
+    """A way to find a trajectory the critic accepts."""
+
+    #: one of METHOD_NAMES
+    name: str
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Propose candidates to the critic until it accepts or the budget is spent."""
+        ...
+
+
+class World:
+    """What every method needs of a problem's world: the field, kinematics and the planners."""
+
+    def __init__(self, robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> None:
+        self.robot, self.cfg = robot, cfg
+        self.field = DistanceField(grid)
+        self.trajopt = TrajOpt(robot, self.field, cfg.trajopt)
+        self.kinematics = self.trajopt.kinematics
+
+    def ee_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector positions (n, 3) and rotations (n, 3, 3) at configurations (n, 8)."""
+        poses = [self.kinematics.ee_pose(q)[:2] for q in np.atleast_2d(qs)]
+        return np.array([p for p, _ in poses]), np.array([r for _, r in poses])
+
+    def pose(self, q: np.ndarray) -> np.ndarray:
+        """End-effector pose (4, 4) at q (8,)."""
+        p, R = self.ee_poses(q)
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = R[0], p[0]
+        return out
+
+    def plan_random(self, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator):
+        """TrajOpt from a random via point within via_spread of the joint-space midpoint."""
+        mid = 0.5 * (start + goal)
+        lower = np.maximum(self.robot.lower, mid - self.cfg.via_spread)
+        upper = np.minimum(self.robot.upper, mid + self.cfg.via_spread)
+        init = random_initial_trajectory(start, goal, self.cfg.trajopt.n_steps, lower, upper, rng)
+        return self.trajopt.solve(start, goal, init)
+
+
+def build_experience(
+    robot: RobotSpec, problem: Problem, cfg: MethodCfg, rng: np.random.Generator
+) -> ExperienceGraph:
+    """CreateGexp for a problem: M TrajOpt solves on its observed map (build_experience_graph)."""
+    world = World(robot, problem.grid, cfg)
+
+    def plan(start: np.ndarray, goal: np.ndarray, g: np.random.Generator) -> np.ndarray | None:
+        result = world.plan_random(start, goal, g)
+        return result.trajectory if result.success else None
+
+    return build_experience_graph(
+        problem.start,
+        problem.goal,
+        plan,
+        world.ee_poses,
+        robot.lower,
+        robot.upper,
+        cfg.blind.experience_for(problem.task),
+        rng,
+    )
+
+
+class GuidedFollower:
+    """Guided TrajOpt (formulation (1)) through the poses of a guidance path."""
+
+    def __init__(self, world: World, orientation_weight: float) -> None:
+        self.world, self.orientation_weight = world, orientation_weight
+        self.guided = GuidedTrajOpt(world.robot, world.field, world.cfg.trajopt)
+        self.n_steps = world.cfg.trajopt.n_steps
+
+    def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
+        """Pose targets at the path's interior nodes; initialised through their configurations
+        when the model has them (graph), else a straight line (grid)."""
+        guidance = make_guidance(model, path, self.n_steps)
+        use_rotation = self.orientation_weight > 0 and guidance.rotations is not None
+        targets = [
+            PoseTarget(
+                step=int(guidance.steps[k]),
+                position=guidance.positions[k],
+                rotation=guidance.rotations[k] if use_rotation else None,
+                orientation_weight=self.orientation_weight,
+            )
+            for k in range(1, len(path) - 1)
+        ]
+        init = None
+        configs = model.configs[list(path)]
+        if np.all(np.isfinite(configs)):
+            t = np.arange(self.n_steps + 1)
+            init = np.column_stack(
+                [np.interp(t, guidance.steps, configs[:, j]) for j in range(configs.shape[1])]
+            )
+        start, goal = model.configs[model.start], model.configs[model.goal]
+        result = self.guided.solve(start, goal, targets, init)
+        return Motion(
+            success=result.success,
+            status=result.status,
+            trajectory=result.trajectory,
+            segment_steps=guidance.segment_steps,
+            ee_positions=self.world.ee_poses(result.trajectory)[0],
+            targets_met=tuple(result.targets_met),
+        )
+
+
+@dataclass(frozen=True)
+class LoopMethod:
+    """A method on Algorithm 1's loop: a task model, a motion generator and a reward learner."""
+
+    name: str
+    robot: RobotSpec
+    cfg: MethodCfg
+    #: "graph" (experience graph) or "grid" (workspace grid)
+    model: str
+    #: "guided" (Guided TrajOpt) or "cartesian" (sequential IK)
+    motion: str
+    #: "birl", "penalty" or "random"
+    learner: str
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Build the task model (planning G_exp if the problem has none), then run the loop."""
+        c = self.cfg.blind
+        world = World(self.robot, problem.grid, self.cfg)
+        start_pose, goal_pose = world.pose(problem.start), world.pose(problem.goal)
+
+        def features(points: np.ndarray):
+            return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
+
+        if self.model == "graph":
+            graph = problem.experience or build_experience(self.robot, problem, self.cfg, rng)
+            model = task_model(
+                graph, problem.start, problem.goal, start_pose, goal_pose, features, c.length_weight
+            )
+        else:
+            model = grid_task_model(
+                world.field,
+                problem.start,
+                problem.goal,
+                start_pose,
+                goal_pose,
+                features,
+                c.length_weight,
+                self.cfg.grid,
+            )
+        if self.motion == "guided":
+            follower = GuidedFollower(world, c.orientation_weight)
+        else:
+            follower = CartesianPlanner(
+                world.kinematics,
+                world.field,
+                self.robot.lower,
+                self.robot.upper,
+                self.cfg.cartesian,
+            )
+        learner: RewardLearner
+        if self.learner == "birl":
+            learner = BirlLearner(model, c.birl, c.estimate)
+        elif self.learner == "penalty":
+            learner = PenaltyLearner(model, c.penalty)
+        else:
+            learner = RandomLearner(model, c.birl.bound)
+        return BlindEpisode(model, follower, learner, c, rng, self.name).run(critic)
+
+
+@dataclass(frozen=True)
+class TrajOptMethod:
+    """TRAJOPT: plain TrajOpt from a random initialisation; one candidate, success if accepted."""
+
+    name: str
+    robot: RobotSpec
+    cfg: MethodCfg
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Plan once on the observed map and let the critic judge the whole trajectory."""
+        world = World(self.robot, problem.grid, self.cfg)
+        n = self.cfg.trajopt.n_steps
+        init = random_initial_trajectory(
+            problem.start, problem.goal, n, self.robot.lower, self.robot.upper, rng
+        )
+        result = world.trajopt.solve(problem.start, problem.goal, init)
+        candidate = Candidate(1, result.trajectory, ((0, n),), world.ee_poses(result.trajectory)[0])
+        verdict = critic.review(candidate)
+        accepted = isinstance(verdict, Accept)
+        record = IterationRecord(
+            iteration=1,
+            weights=None,
+            path=(),
+            labels=None if accepted else verdict.labels,
+            planner_status=result.status,
+            targets_met=(),
+            guidance_time=0.0,
+            planning_time=result.solve_time,
+            learning_time=0.0,
+        )
+        return EpisodeResult(
+            success=accepted,
+            status="accepted" if accepted else "rejected by the critic",
+            teaching_effort=None,
+            trajectory=result.trajectory if accepted else None,
+            path_length=path_length(result.trajectory) if accepted else None,
+            records=(record,),
+            method=self.name,
+            features=self.cfg.blind.features,
+        )
+
+
+_LOOPS = {
+    "blind": ("graph", "guided", "birl"),
+    "grid_gto": ("grid", "guided", "birl"),
+    "graph_cartesian": ("graph", "cartesian", "birl"),
+    "grid_cartesian": ("grid", "cartesian", "birl"),
+    "pblind": ("graph", "guided", "penalty"),
+    "rblind": ("graph", "guided", "random"),
+}
+
+
+def make_method(name: str, robot: RobotSpec, cfg: MethodCfg | None = None) -> Method:
+    """The method called `name` (one of METHOD_NAMES) for a robot."""
+    cfg = cfg or MethodCfg()
+    if name == "trajopt":
+        return TrajOptMethod(name, robot, cfg)
+    if name not in _LOOPS:
+        raise ValueError(f"unknown method {name!r}; choose one of {', '.join(METHOD_NAMES)}")
+    model, motion, learner = _LOOPS[name]
+    return LoopMethod(name, robot, cfg, model, motion, learner)
