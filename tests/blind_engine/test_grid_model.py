@@ -1,0 +1,74 @@
+"""The grid task model: a goal-descending DAG of free workspace cells around an obstacle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blind_engine.birl import QSolver
+from blind_engine.distance_field import DistanceField
+from blind_engine.features import make_features
+from blind_engine.grid_model import GridCfg, grid_task_model
+from blind_engine.guidance import bellman_ford_path
+from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
+
+
+def wall_world() -> OccupancyGrid:
+    """2 m cube of 0.05 m voxels, free but for a wall at x = 1.0 m, y < 1.2 m."""
+    states = np.full((40, 40, 40), FREE, dtype=np.uint8)
+    states[19:21, :24, :] = OCCUPIED
+    return OccupancyGrid(np.zeros(3), 0.05, states)
+
+
+def pose(p: list[float]) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, 3] = p
+    return out
+
+
+def build(cfg: GridCfg | None = None):
+    grid = wall_world()
+    field = DistanceField(grid)
+    return grid_task_model(
+        field,
+        np.zeros(8),
+        np.ones(8),
+        pose([0.6, 0.6, 1.0]),
+        pose([1.4, 0.6, 1.0]),
+        lambda p: make_features("rbf", "box", grid, p, 8),
+        0.05,
+        cfg or GridCfg(resolution=0.1, margin=0.7),
+    ), field
+
+
+def test_grid_model_is_a_goal_descending_dag_around_the_wall() -> None:
+    model, field = build()
+    assert model.rotations is None and model.times is None
+    assert np.all(field.distance(model.positions[:-2]) >= 0.05)
+    cells = model.src != model.start
+    into_goal = model.dst == model.goal
+    step = np.linalg.norm(model.positions[model.dst] - model.positions[model.src], axis=1)
+    assert np.all(step[cells & ~into_goal] <= np.sqrt(3) * 0.1 + 1e-9)
+    assert np.all(model.height[model.src] > model.height[model.dst])
+    np.testing.assert_allclose(model.configs[model.goal], np.ones(8))
+    reward = model.reward(np.zeros(model.features.shape[1]))
+    path = bellman_ford_path(model, reward)
+    route = model.positions[list(path)]
+    assert route[:, 1].max() > 1.2  # the shortest way goes round the wall's end
+    _, V = QSolver(model).solve(reward)
+    assert reward[model.edge_ids(path)].sum() == pytest.approx(V[model.start])
+
+
+def test_start_inside_an_obstacle_is_rejected() -> None:
+    grid = wall_world()
+    with pytest.raises(ValueError, match="no free cell"):
+        grid_task_model(
+            DistanceField(grid),
+            np.zeros(8),
+            np.ones(8),
+            pose([1.0, 0.5, 1.0]),
+            pose([1.4, 0.6, 1.0]),
+            lambda p: make_features("rbf", "box", grid, p, 8),
+            0.05,
+            GridCfg(resolution=0.05, margin=0.3, clearance=0.1),
+        )
