@@ -12,7 +12,7 @@ import logging
 import secrets
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -152,13 +152,18 @@ class PlannerService:
 
     def start(self, query_: zenoh.Query) -> SolveReply:
         """Check a solve request and start its session; the reply names the session."""
-        from blind_engine.methods import METHODS
+        from blind_engine.features import FEATURE_SETS
+        from blind_engine.methods import METHOD_NAMES
 
         if query_.payload is None:
             raise MessageError("solve needs a SolveRequest payload, got none")
         request = decode(SolveRequest, query_.payload.to_bytes())
-        if request.method not in METHODS:
-            raise ValueError(f"method must be one of {sorted(METHODS)}, got {request.method!r}")
+        if request.method not in METHOD_NAMES:
+            raise ValueError(f"method must be one of {METHOD_NAMES}, got {request.method!r}")
+        if request.features and request.features not in FEATURE_SETS:
+            raise ValueError(
+                f"features must be one of {list(FEATURE_SETS)}, got {request.features!r}"
+            )
         with self._lock:
             self._prune()
             active = sum(r.result is None for r in self.runs.values())
@@ -267,9 +272,7 @@ class PlannerService:
 
     def _solve(self, run: SessionRun) -> EpisodeResult:
         """Fetch the world's problem and map, and run the method against the remote critic."""
-        from blind_engine.methods import make_method
-
-        from blind_engine.blind import Problem
+        from blind_engine.methods import MethodCfg, Problem, make_method
         from blind_engine.occupancy import OccupancyGrid
 
         request = run.request
@@ -288,9 +291,11 @@ class PlannerService:
             observation.grid_origin, observation.resolution, observation.grid_states
         )
         robot = robot_for_head((float(problem.head[0]), float(problem.head[1])))
-        method = make_method(
-            request.method, robot, budget=request.budget, features=request.features or None
+        base = MethodCfg()
+        blind_cfg = replace(
+            base.blind, budget=request.budget, features=request.features or base.blind.features
         )
+        method = make_method(request.method, robot, replace(base, blind=blind_cfg))
         return method.run(
             Problem(start=problem.start_q, goal=problem.goal_q, grid=grid, task=problem.task),
             run.critic,
