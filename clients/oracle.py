@@ -62,9 +62,14 @@ class OracleCritic:
         error = np.max(np.abs(candidate.trajectory[-1] - self.goal))
         return bool(error <= self.goal_tolerance)
 
-    def review(self, candidate: Candidate) -> Accept | Critique:
-        """Accept a safe candidate that reaches the goal; otherwise label every segment."""
-        labels = tuple(not hits for hits in self.segment_contacts(candidate))
-        if all(labels) and self.reaches_goal(candidate):
+    @staticmethod
+    def verdict(contacts: tuple[tuple[Contact, ...], ...], reaches_goal: bool) -> Accept | Critique:
+        """Accept when no segment has contacts and the goal is reached, else label the segments."""
+        labels = tuple(not hits for hits in contacts)
+        if all(labels) and reaches_goal:
             return Accept()
         return Critique(labels)
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        """Accept a safe candidate that reaches the goal; otherwise label every segment."""
+        return self.verdict(self.segment_contacts(candidate), self.reaches_goal(candidate))
