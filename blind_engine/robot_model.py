@@ -10,7 +10,7 @@ import pinocchio as pin
 
 @dataclass(frozen=True, eq=False)
 class RobotSpec:
-    """Kinematics and collision primitives of a planning group, with the joints outside it locked."""
+    """Kinematics and collision primitives of a planning group; joints outside it are locked."""
 
     #: pinocchio model reduced to the group joints (nv == len(joint_names))
     model: pin.Model
@@ -47,7 +47,7 @@ class RobotSpec:
         return len(self.joint_names)
 
     def to_pin(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration (nq,) of a group configuration (dof,): continuous joints as cos, sin."""
+        """Pinocchio configuration (nq,) of a group configuration (dof,); continuous: cos, sin."""
         q = np.asarray(q, dtype=float)
         out = np.empty(self.model.nq)
         for joint in self.model.joints[1:]:
