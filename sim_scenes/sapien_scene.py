@@ -6,9 +6,7 @@ machine without a GPU and exits cleanly. Hazards are not physical and get no act
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import sapien
@@ -63,10 +61,7 @@ def _add_solid(scene: sapien.Scene, solid: Solid) -> None:
 def _load_robot(scene: sapien.Scene) -> sapien.physx.PhysxArticulation:
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "fetch.urdf"
-        path.write_text(fetch_sapien_urdf())
-        robot = loader.load(str(path))
+    robot = loader.load(fetch_sapien_urdf())
     for link in robot.links:
         for shape in link.collision_shapes:
             shape.set_collision_groups([1, 1, _ROBOT_GROUP, 0])

@@ -30,6 +30,9 @@ from sim_scenes.scene_spec import (
 
 #: folder of the task descriptions, one TOML file per task
 TASKS_DIR = Path(__file__).parent / "tasks"
+#: IK solutions sought per task pose; the one nearest (joint space) to the tuck pose (start) or
+#: to the start (goal) is kept, so start and goal are alike rather than arbitrary
+IK_CANDIDATES = 4
 #: number of variations per task used by the tests and the evaluation (0 is nominal)
 N_VARIATIONS = 20
 
@@ -156,25 +159,40 @@ def vary(spec: TaskSpec, variation: int) -> tuple[tuple[Solid, ...], tuple[Hazar
 
 
 def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
-    """The concrete scene of one variation, with start and goal solved by collision-free IK."""
+    """The concrete scene of one variation, with start and goal solved by collision-free IK.
+
+    Of `IK_CANDIDATES` solutions (each seeded first from the reference, then randomly), the start
+    is the one nearest the tuck pose and the goal the one nearest the start.
+    """
     from sim_scenes.ground_truth import GroundTruth
     from sim_scenes.ik import solve_ik
-    from sim_scenes.robot import planning_spec
+    from sim_scenes.robot import TUCK, planning_spec
 
     solids, hazards, moved = vary(spec, variation)
     robot = planning_spec(head=spec.head)
     truth = GroundTruth.of_world(solids, hazards, spec.head)
     configs = []
+    reference = TUCK
     for label, task_pose in (("start", spec.start), ("goal", spec.goal)):
         target = moved.get(task_pose.group, np.eye(4)) @ task_pose.pose
-        rng = np.random.default_rng((spec.seed, variation, len(configs) + 1))
-        result = solve_ik(robot, target, truth.is_free, rng)
-        if not result.success:
+        results = [
+            solve_ik(
+                robot,
+                target,
+                truth.is_free,
+                np.random.default_rng((spec.seed, variation, len(configs), k)),
+                initial=(reference,),
+            )
+            for k in range(IK_CANDIDATES)
+        ]
+        found = [r.q for r in results if r.success]
+        if not found:
             raise SceneError(
                 f"task {spec.name!r} variation {variation}: no collision-free IK for the {label} "
-                f"pose at {np.round(target[:3, 3], 3).tolist()} ({result.status})"
+                f"pose at {np.round(target[:3, 3], 3).tolist()} ({results[0].status})"
             )
-        configs.append((result.q, target))
+        reference = min(found, key=lambda q, ref=reference: float(np.abs(q - ref).sum()))
+        configs.append((reference, target))
     (start_q, start_pose), (goal_q, goal_pose) = configs
     return Scene(
         task=spec.name,

@@ -134,6 +134,10 @@ class Hazard:
         """The same hazard with its pose premultiplied by a 4x4 transform."""
         return Hazard(self.name, self.size, transform @ self.pose, self.colour, self.group)
 
+    def half_extents(self) -> np.ndarray:
+        """Half extents (3,) of the hazard box in its own frame."""
+        return self.size / 2
+
 
 @dataclass(frozen=True, eq=False)
 class TaskPose:
