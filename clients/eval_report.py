@@ -222,6 +222,61 @@ def plot_effort_success(
     plt.close(fig)
 
 
+def reward_episode(records: Sequence[Record], task: str) -> Record | None:
+    """The BLIND episode of a task whose learned reward to plot: the approved one that took the
+    most critiques (else any), first by variation and run on ties."""
+    candidates = [r for r in records if r["task"] == task and "reward_graph" in r]
+    if not candidates:
+        return None
+    return min(
+        candidates,
+        key=lambda r: (not r["success"], -len(r["iterations"]), r["variation"], r["run"]),
+    )
+
+
+def plot_reward(record: Record, path: Path) -> None:
+    """The task model's edges coloured by the learned reward w . phi, top and side views, with
+    the last guidance path in black."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    graph = record["reward_graph"]
+    pos = np.asarray(graph["positions"])
+    src, dst = np.asarray(graph["src"]), np.asarray(graph["dst"])
+    reward = np.asarray(graph["reward"])
+    last = record["iterations"][-1]["path"]
+    limit = float(np.max(np.abs(reward))) or 1.0
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5))
+    for ax, (i, j, name) in zip(axes, ((0, 1, "top (x, y)"), (0, 2, "side (x, z)")), strict=True):
+        segments = np.stack([pos[src][:, [i, j]], pos[dst][:, [i, j]]], axis=1)
+        lines = LineCollection(segments, array=reward, cmap="RdYlGn", linewidths=1.2, alpha=0.8)
+        lines.set_clim(-limit, limit)
+        ax.add_collection(lines)
+        ax.plot(pos[last, i], pos[last, j], "k-", lw=2.5, label="last guidance path")
+        ax.scatter(pos[:, i], pos[:, j], s=6, c="0.3", zorder=3)
+        for node, marker, label in ((graph["start"], "o", "start"), (graph["goal"], "*", "goal")):
+            ax.scatter(
+                pos[node, i], pos[node, j], s=120, marker=marker, c="b", zorder=4, label=label
+            )
+        ax.set_xlabel("xyz"[i] + " (m)")
+        ax.set_ylabel("xyz"[j] + " (m)")
+        ax.set_title(name)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+    fig.colorbar(lines, ax=axes, label="learned reward w . phi (edge)")
+    axes[0].legend(loc="best", fontsize=8)
+    verdict = "approved" if record["success"] else "failed"
+    fig.suptitle(
+        f"{record['task']} variation {record['variation']} run {record['run']}: BLIND, "
+        f"{len(record['iterations'])} candidates, {verdict}, features {record['features']}"
+    )
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def write_report(
     records: Sequence[Record], tasks: Sequence[str], methods: Sequence[str], out: Path
 ) -> dict:
@@ -240,4 +295,8 @@ def write_report(
     )
     write_csvs(records, summary, out)
     plot_effort_success(summary, methods, tasks, out / "effort_success.png")
+    for task in tasks:
+        record = reward_episode(records, task)
+        if record is not None:
+            plot_reward(record, out / f"reward_{task}.png")
     return summary

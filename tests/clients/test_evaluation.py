@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from clients.eval_report import summarise
-from clients.evaluation import EvalCfg, episode_seed, parse_names, parse_variations, plan_episodes
+from clients.evaluation import (
+    EvalCfg,
+    episode_seed,
+    load_records,
+    parse_names,
+    parse_variations,
+    plan_episodes,
+)
 
 
 def test_variations_count_means_zero_to_n_minus_one() -> None:
@@ -79,3 +88,25 @@ def test_failures_count_at_the_budget_and_lengths_only_of_approved() -> None:
     }
     assert summary["box"]["trajopt"]["teaching_effort"] is None
     assert summary["box"]["trajopt"]["path_length"] == 5.0
+
+
+def test_resume_rejects_records_of_another_seed(tmp_path) -> None:
+    cfg = EvalCfg(out=tmp_path, tasks=("box",), methods=("blind",), variations=(0,), runs=1)
+    (episode,) = plan_episodes(cfg)
+    rec = {"task": "box", "method": "blind", "variation": 0, "run": 0, "seed": episode.seed + 1}
+    rec |= {"features": cfg.features, "budget": cfg.budget}
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(json.dumps(rec) + "\n")
+    with pytest.raises(ValueError, match="another --out"):
+        load_records(path, [episode], cfg)
+
+
+def test_resume_drops_a_line_cut_short(tmp_path) -> None:
+    cfg = EvalCfg(out=tmp_path, tasks=("box",), methods=("blind",), variations=(0,), runs=2)
+    first, second = plan_episodes(cfg)
+    rec = {"task": "box", "method": "blind", "variation": 0, "run": 0, "seed": first.seed}
+    rec |= {"features": cfg.features, "budget": cfg.budget}
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(json.dumps(rec) + "\n" + json.dumps(rec)[:20])
+    assert list(load_records(path, [first, second], cfg)) == [first.key]
+    assert path.read_text() == json.dumps(rec) + "\n"

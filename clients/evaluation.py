@@ -1,0 +1,472 @@
+"""The scripted evaluation of the paper's Tables I and II: each method on each world, oracle-judged.
+
+Episodes are tasks x methods x variations x runs, each seeded from (task, method, variation, run)
+through `np.random.SeedSequence`, run in worker processes, appended to `episodes.jsonl` as each
+finishes (so an interrupted evaluation resumes), and summarised by `clients.eval_report`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+import zlib
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field, fields
+from functools import lru_cache
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from blind_engine.blind import BlindCfg, IterationRecord
+from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.experience_graph import ExperienceGraph, task_model
+from blind_engine.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
+from blind_engine.methods import LoopMethod, MethodCfg, Problem, build_experience, make_method
+from blind_engine.occupancy import OccupancyGrid
+from blind_engine.robot_model import RobotSpec
+from clients.oracle import OracleCritic
+from sim_scenes.ground_truth import GroundTruth
+from sim_scenes.robot import planning_spec
+from sim_scenes.scene import Scene, ee_pose, make_scene
+from sim_scenes.sensing import observe
+
+#: file names inside the output directory
+RECORDS_FILE = "episodes.jsonl"
+ERRORS_FILE = "errors.jsonl"
+
+
+def parse_variations(text: str) -> tuple[int, ...]:
+    """Variation numbers from a count (`20` = 0..19) or a list of numbers and ranges (`0,3,5-7`).
+
+    A single variation is written as a range of one (`7-7`); ranges include both ends.
+    """
+    text = text.strip()
+    if text.isdigit():
+        count = int(text)
+        if count < 1:
+            raise ValueError(f"--variations count must be at least 1, got {text!r}")
+        return tuple(range(count))
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        low, sep, high = part.partition("-")
+        if not (low.isdigit() and (not sep or high.isdigit())):
+            raise ValueError(
+                f"--variations takes a count (20) or numbers and ranges (0,3,5-7, 100-119); "
+                f"cannot read {part!r} in {text!r}"
+            )
+        first, last = int(low), int(high) if sep else int(low)
+        if last < first:
+            raise ValueError(f"--variations range {part!r} ends before it starts")
+        out.extend(range(first, last + 1))
+    if len(set(out)) != len(out):
+        twice = sorted({v for v in out if out.count(v) > 1})
+        raise ValueError(f"--variations {text!r} names variations {twice} more than once")
+    return tuple(sorted(out))
+
+
+def parse_names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    """Comma-separated names, each one of `allowed`, or `all` for every one of them."""
+    if text.strip() == "all":
+        return tuple(allowed)
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in allowed]
+    if not names or unknown:
+        raise ValueError(
+            f"unknown {what} {unknown or text!r}; choose from {', '.join(allowed)} or 'all'"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what} {text!r} names one more than once")
+    return names
+
+
+def _name_key(name: str) -> int:
+    return zlib.crc32(name.encode())
+
+
+def episode_seed(base: int, task: str, method: str, variation: int, run: int) -> int:
+    """The seed of one episode's generator, a function of the base seed and the episode alone."""
+    spawn_key = (_name_key(task), _name_key(method), variation, run)
+    return int(np.random.SeedSequence(base, spawn_key=spawn_key).generate_state(1, np.uint64)[0])
+
+
+def world_seed(base: int, task: str, variation: int) -> int:
+    """The seed of a world's preparation (the experience graph), shared by all its episodes."""
+    spawn_key = (_name_key(task), variation)
+    return int(np.random.SeedSequence(base, spawn_key=spawn_key).generate_state(1, np.uint64)[0])
+
+
+@dataclass(frozen=True)
+class EvalCfg:
+    """What to evaluate and where to write it."""
+
+    #: output directory for the records, tables, CSVs and plots
+    out: Path
+    #: task names (sim_scenes/tasks/*.toml)
+    tasks: tuple[str, ...] = ("box", "stove")
+    #: method names of blind_engine.methods.METHOD_NAMES
+    methods: tuple[str, ...] = (
+        "blind",
+        "grid_gto",
+        "graph_cartesian",
+        "grid_cartesian",
+        "pblind",
+        "rblind",
+        "trajopt",
+    )
+    #: variation numbers of each task
+    variations: tuple[int, ...] = tuple(range(20))
+    #: independent runs per variation (paper: 5)
+    runs: int = 5
+    #: worker processes; 1 runs the episodes in this process
+    workers: int = field(default_factory=lambda: os.cpu_count() or 1)
+    #: feature set of the reward (blind_engine.features.FEATURE_SETS)
+    features: str = DEFAULT_FEATURES
+    #: base seed of every episode and world seed
+    seed: int = 0
+    #: query budget N_q: a failure when more candidates would be needed (paper Sec. VI-A: 20)
+    budget: int = 20
+    #: joint tolerance of the oracle's goal check, rad or m
+    goal_tolerance: float = 1e-3
+    #: draw a progress bar with an ETA on stderr
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        for name in ("runs", "workers", "budget"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.features not in FEATURE_SETS:
+            raise ValueError(
+                f"unknown feature set {self.features!r}; choose one of {sorted(FEATURE_SETS)}"
+            )
+        if not self.tasks or not self.methods or not self.variations:
+            raise ValueError(
+                f"nothing to evaluate: tasks {self.tasks}, methods {self.methods}, "
+                f"variations {self.variations}"
+            )
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One method on one world for one run, with its seed."""
+
+    task: str
+    method: str
+    variation: int
+    run: int
+    seed: int
+
+    @property
+    def key(self) -> tuple[str, str, int, int]:
+        """What identifies the episode in the records."""
+        return (self.task, self.method, self.variation, self.run)
+
+
+def plan_episodes(cfg: EvalCfg) -> list[Episode]:
+    """Every episode of the evaluation, ordered world by world so that workers reuse worlds."""
+    return [
+        Episode(task, method, variation, run, episode_seed(cfg.seed, task, method, variation, run))
+        for task in cfg.tasks
+        for variation in cfg.variations
+        for run in range(cfg.runs)
+        for method in cfg.methods
+    ]
+
+
+def load_records(
+    path: Path, planned: Sequence[Episode], cfg: EvalCfg
+) -> dict[tuple[str, str, int, int], dict]:
+    """Finished episodes of an earlier, interrupted evaluation in `path`, by episode key.
+
+    A last line cut short by the interruption is dropped (the file is rewritten without it).
+    Raises ValueError when a planned episode was recorded with another seed, feature set or
+    budget, since the two would not be the same experiment.
+    """
+    if not path.exists():
+        return {}
+    seeds = {e.key: e.seed for e in planned}
+    lines = path.read_text().splitlines()
+    records: dict[tuple[str, str, int, int], dict] = {}
+    kept: list[str] = []
+    for number, line in enumerate(lines, 1):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as err:
+            if number == len(lines):
+                continue
+            raise ValueError(
+                f"{path}:{number} is not a JSON record ({err}); fix or remove it"
+            ) from err
+        key = (rec["task"], rec["method"], int(rec["variation"]), int(rec["run"]))
+        if key in seeds:
+            ours = {"seed": seeds[key], "features": cfg.features, "budget": cfg.budget}
+            theirs = {name: rec[name] for name in ours}
+            if ours != theirs:
+                raise ValueError(
+                    f"{path}:{number}: episode {key} was recorded with {theirs}, this evaluation "
+                    f"runs it with {ours}; use another --out"
+                )
+        records[key] = rec
+        kept.append(line)
+    if len(kept) != len(lines):
+        path.write_text("".join(line + "\n" for line in kept))
+    return records
+
+
+def method_cfg(cfg: EvalCfg) -> MethodCfg:
+    """The methods' settings for an evaluation: defaults with its budget and feature set."""
+    return MethodCfg(blind=BlindCfg(budget=cfg.budget, features=cfg.features))
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedWorld:
+    """What every episode on one (task, variation) shares: the scene, the map, the truth."""
+
+    scene: Scene
+    robot: RobotSpec
+    #: the robot's observed map, from one scan at the start configuration
+    grid: OccupancyGrid
+    truth: GroundTruth
+    #: seconds the preparation took
+    prepare_time: float
+
+
+@lru_cache(maxsize=4)
+def prepare_world(task: str, variation: int) -> PreparedWorld:
+    """Scene, observation, grid and ground truth of a world, made once per worker process."""
+    start = time.perf_counter()
+    scene = make_scene(task, variation)
+    grid = observe(scene).to_grid()
+    return PreparedWorld(
+        scene=scene,
+        robot=planning_spec(head=scene.head),
+        grid=grid,
+        truth=GroundTruth(scene),
+        prepare_time=time.perf_counter() - start,
+    )
+
+
+@lru_cache(maxsize=4)
+def prepare_experience(
+    task: str, variation: int, seed: int, cfg: MethodCfg
+) -> tuple[ExperienceGraph, float]:
+    """G_exp of a world (Algorithm 1, line 2) from the world's own seed, and the seconds it took.
+
+    Shared by every graph method and run on the world, as Algorithm 1 allows reuse of G_exp in
+    the same world; the world seed makes it the same in every worker.
+    """
+    world = prepare_world(task, variation)
+    start = time.perf_counter()
+    problem = Problem(world.scene.start_q, world.scene.goal_q, world.grid, task)
+    graph = build_experience(world.robot, problem, cfg, np.random.default_rng(seed))
+    return graph, time.perf_counter() - start
+
+
+class VerdictLog:
+    """The oracle critic, noting for each candidate which segments were bad and what they hit."""
+
+    def __init__(self, oracle: OracleCritic) -> None:
+        """Wrap `oracle`; `entries` holds one dict per reviewed candidate."""
+        self.oracle = oracle
+        self.entries: list[dict[str, Any]] = []
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        """The oracle's verdict, logged with the first contact of every bad segment."""
+        start = time.perf_counter()
+        contacts = self.oracle.segment_contacts(candidate)
+        reached = self.oracle.reaches_goal(candidate)
+        self.entries.append(
+            {
+                "bad_segments": [k for k, hits in enumerate(contacts) if hits],
+                "contacts": sorted({str(hits[0]) for hits in contacts if hits}),
+                "reaches_goal": reached,
+                "review_time": time.perf_counter() - start,
+            }
+        )
+        return self.oracle.verdict(contacts, reached)
+
+
+def _jsonable(value: Any) -> Any:
+    """Numpy arrays and scalars, lists and tuples of them, as plain JSON values."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def _iteration(record: IterationRecord, verdict: dict[str, Any]) -> dict[str, Any]:
+    """One iteration's record with the oracle's notes and its total time."""
+    out = {f.name: _jsonable(getattr(record, f.name)) for f in fields(record)}
+    out["total"] = record.guidance_time + record.planning_time + record.learning_time
+    return {**out, **verdict}
+
+
+def reward_graph(
+    world: PreparedWorld, graph: ExperienceGraph, weights: np.ndarray, mcfg: MethodCfg
+) -> dict[str, list]:
+    """The task model of a graph episode with w . phi on every edge, for the reward plot."""
+    c = mcfg.blind
+    scene = world.scene
+    model = task_model(
+        graph,
+        scene.start_q,
+        scene.goal_q,
+        ee_pose(world.robot, scene.start_q),
+        ee_pose(world.robot, scene.goal_q),
+        lambda points: make_features(c.features, scene.task, world.grid, points, c.n_centres),
+        c.length_weight,
+    )
+    return {
+        "positions": np.round(model.positions, 4).tolist(),
+        "src": model.src.tolist(),
+        "dst": model.dst.tolist(),
+        "reward": np.round(model.reward(weights), 6).tolist(),
+        "start": model.start,
+        "goal": model.goal,
+    }
+
+
+def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
+    """One episode with the oracle critic, as the JSON record the evaluation keeps."""
+    mcfg = method_cfg(cfg)
+    misses = prepare_world.cache_info().misses
+    world = prepare_world(episode.task, episode.variation)
+    prepare_time = world.prepare_time if prepare_world.cache_info().misses > misses else 0.0
+    method = make_method(episode.method, world.robot, mcfg)
+    graph = None
+    if isinstance(method, LoopMethod) and method.model == "graph":
+        misses = prepare_experience.cache_info().misses
+        seed = world_seed(cfg.seed, episode.task, episode.variation)
+        graph, build_time = prepare_experience(episode.task, episode.variation, seed, mcfg)
+        prepare_time += build_time if prepare_experience.cache_info().misses > misses else 0.0
+    scene = world.scene
+    critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
+    problem = Problem(scene.start_q, scene.goal_q, world.grid, episode.task, graph)
+    start = time.perf_counter()
+    result = method.run(problem, critic, np.random.default_rng(episode.seed))
+    wall_time = time.perf_counter() - start
+    record: dict[str, Any] = {
+        "task": episode.task,
+        "method": episode.method,
+        "variation": episode.variation,
+        "run": episode.run,
+        "seed": episode.seed,
+        "features": result.features,
+        "budget": cfg.budget,
+        "success": result.success,
+        "status": result.status,
+        "teaching_effort": result.teaching_effort,
+        "path_length": result.path_length,
+        "wall_time": wall_time,
+        "prepare_time": prepare_time,
+        "iterations": [
+            _iteration(r, v) for r, v in zip(result.records, critic.entries, strict=True)
+        ],
+        "trajectory": _jsonable(result.trajectory),
+    }
+    weights = result.records[-1].weights if result.records else None
+    if episode.method == "blind" and graph is not None and weights is not None:
+        record["reward_graph"] = reward_graph(world, graph, weights, mcfg)
+    return record
+
+
+def _attempt(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
+    """Run one episode in a worker; a crash becomes an error entry, logged and retried on resume."""
+    try:
+        return {"record": run_episode(episode, cfg)}
+    except Exception as err:
+        return {
+            "error": {
+                "task": episode.task,
+                "method": episode.method,
+                "variation": episode.variation,
+                "run": episode.run,
+                "seed": episode.seed,
+                "error": f"{type(err).__name__}: {err}",
+                "traceback": traceback.format_exc(),
+            }
+        }
+
+
+def _execute(todo: Sequence[Episode], cfg: EvalCfg) -> Iterator[dict[str, Any]]:
+    """Outcomes of the episodes as they finish, from cfg.workers processes (or this one)."""
+    if cfg.workers == 1 or len(todo) == 1:
+        for episode in todo:
+            yield _attempt(episode, cfg)
+        return
+    pool = ProcessPoolExecutor(
+        max_workers=min(cfg.workers, len(todo)), mp_context=get_context("spawn")
+    )
+    try:
+        pending = {pool.submit(_attempt, episode, cfg) for episode in todo}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                yield future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """What an evaluation produced: its records, the summary, and the episodes that crashed."""
+
+    #: one record per finished episode of the plan, in plan order
+    records: tuple[dict, ...]
+    #: `{task: {method: {"episodes", "teaching_effort", "success_rate", "path_length"}}}`
+    summary: dict
+    #: error entries of episodes that raised (also in errors.jsonl); rerun to retry them
+    errors: tuple[dict, ...]
+    #: episodes run now (the rest came from the records of an earlier run)
+    ran: int
+    #: wall time of this call, seconds
+    wall_time: float
+
+
+def run_evaluation(cfg: EvalCfg) -> EvalResult:
+    """Run the episodes of cfg not yet in its records, then write the report from all of them."""
+    from tqdm import tqdm
+
+    from clients.eval_report import write_report
+
+    start = time.perf_counter()
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    planned = plan_episodes(cfg)
+    path = cfg.out / RECORDS_FILE
+    done = load_records(path, planned, cfg)
+    todo = [e for e in planned if e.key not in done]
+    errors: list[dict] = []
+    with (
+        open(path, "a") as records_file,
+        tqdm(
+            total=len(planned),
+            initial=len(planned) - len(todo),
+            unit="episode",
+            disable=not cfg.progress,
+            dynamic_ncols=True,
+        ) as bar,
+    ):
+        for outcome in _execute(todo, cfg):
+            if "record" in outcome:
+                rec = outcome["record"]
+                done[(rec["task"], rec["method"], rec["variation"], rec["run"])] = rec
+                records_file.write(json.dumps(rec) + "\n")
+                records_file.flush()
+            else:
+                errors.append(outcome["error"])
+                with open(cfg.out / ERRORS_FILE, "a") as f:
+                    f.write(json.dumps(outcome["error"]) + "\n")
+                bar.write(f"episode failed to run: {outcome['error']['error']}")
+            bar.update()
+    records = tuple(done[e.key] for e in planned if e.key in done)
+    summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
+    return EvalResult(records, summary, tuple(errors), len(todo), time.perf_counter() - start)
