@@ -216,6 +216,7 @@ def plot_effort_success(
         ax.set_xticks(x, methods, rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
+    axes[1].set_ylim(0.0, 1.05)
     axes[0].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
+from clients.cli import main as cli_main
 from clients.eval_report import summarise
 from clients.evaluation import (
     EvalCfg,
+    EvalResult,
     episode_seed,
     load_records,
     parse_names,
     parse_variations,
     plan_episodes,
+    run_evaluation,
 )
 
 
@@ -110,3 +114,61 @@ def test_resume_drops_a_line_cut_short(tmp_path) -> None:
     path.write_text(json.dumps(rec) + "\n" + json.dumps(rec)[:20])
     assert list(load_records(path, [first, second], cfg)) == [first.key]
     assert path.read_text() == json.dumps(rec) + "\n"
+
+
+def test_cli_rejects_bad_arguments_with_a_message(capsys) -> None:
+    assert cli_main(["eval", "--variations", "5-3"]) == 2
+    assert "5-3" in capsys.readouterr().err
+    assert cli_main(["eval", "--methods", "blind,astar"]) == 2
+    assert "astar" in capsys.readouterr().err
+
+
+#: the tiny real evaluation: one world, BLIND (graph, BIRL, Guided TrajOpt) and TRAJOPT, budget 2
+TINY = {"tasks": ("box",), "methods": ("blind", "trajopt"), "variations": (0,), "runs": 1}
+TINY |= {"budget": 2, "progress": False}
+ARTEFACTS = ("summary.json", "table1.md", "table2.md", "episodes.csv", "summary.csv")
+ARTEFACTS += ("effort_success.png", "reward_box.png", "episodes.jsonl")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> tuple[Path, EvalResult]:
+    out = tmp_path_factory.mktemp("tiny")
+    return out, run_evaluation(EvalCfg(out=out, workers=1, **TINY))
+
+
+@pytest.mark.slow
+def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
+    out, result = tiny
+    assert not result.errors and result.ran == 2
+    assert all((out / name).stat().st_size > 0 for name in ARTEFACTS)
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    assert sorted(r["method"] for r in records) == ["blind", "trajopt"]
+    for rec in records:
+        assert 1 <= len(rec["iterations"]) <= 2
+        assert rec["iterations"][0]["total"] > 0 and rec["wall_time"] > 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["box"]["blind"]) == {
+        "episodes",
+        "teaching_effort",
+        "success_rate",
+        "path_length",
+    }
+    assert "| Graph (BLIND) |" in (out / "table1.md").read_text()
+    assert "| TRAJOPT | n/a |" in (out / "table2.md").read_text()
+
+
+@pytest.mark.slow
+def test_workers_and_resume_reproduce_the_summary(tiny, tmp_path) -> None:
+    out, _ = tiny
+    pooled = run_evaluation(EvalCfg(out=tmp_path, workers=2, **TINY))
+    assert not pooled.errors and pooled.ran == 2
+    for name in ("summary.json", "table1.md", "table2.md"):
+        assert (tmp_path / name).read_bytes() == (out / name).read_bytes()
+    path = tmp_path / "episodes.jsonl"
+    first = path.read_text().splitlines()[0]
+    path.write_text(first + "\n" + first[:30])
+    resumed = run_evaluation(EvalCfg(out=tmp_path, workers=1, **TINY))
+    assert resumed.ran == 1 and len(path.read_text().splitlines()) == 2
+    assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
+    assert run_evaluation(EvalCfg(out=tmp_path, workers=1, **TINY)).ran == 0
