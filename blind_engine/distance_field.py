@@ -1,14 +1,16 @@
 """Signed distance to the occupied voxels of the robot's map, interpolated at many points at once.
 
 The planner keeps clear of what it observed and treats unknown space as free, so the field is the
-signed distance to the union of the occupied voxel boxes only. Values are exact distances from
-voxel centres to the nearest voxel box found by `scipy.ndimage.distance_transform_edt` (outside:
-to the nearest occupied voxel; inside: minus the distance to the nearest free voxel), and points
-in between get the trilinear interpolant of those values and its gradient.
+signed distance to the union of the occupied voxel boxes only. `scipy.ndimage`'s Euclidean
+distance transform finds, for every voxel centre, the nearest voxel of the other kind (outside:
+occupied; inside: free); a query point takes the closest of the boxes found for the 8 voxel
+centres around it, which is exact except where the nearest boxes of all 8 centres miss the
+point's own nearest box (measured against coal in the benchmark notes).
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,76 +45,78 @@ class DistanceField:
         #: centre of voxel (0, 0, 0) of the padded grid, metres
         self.first_centre = grid.origin + (0.5 - pad) * res
         self.shape = occupied.shape
+        self._upper = self.first_centre + (np.array(self.shape) - 1) * res
         self.values, self._nearest = _signed_distance(occupied, res)
+        #: lower bound of the distance at the border of the padded grid, metres
+        self.padding = max(pad - 1, 0) * res if np.any(occupied) else FAR
 
     @property
     def upper_centre(self) -> np.ndarray:
         """Centre of the last voxel of the padded grid, metres, shape (3,)."""
         return self.first_centre + (np.array(self.shape) - 1) * self.resolution
 
-    def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (...,) and its gradient (..., 3) at points (..., 3)."""
+    def query(self, points: np.ndarray, near: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (...,) and its gradient (..., 3) at points (..., 3).
+
+        Points that are surely farther than `near` (by the value of their nearest voxel centre,
+        less half a voxel diagonal) and points outside the padded grid get a lower bound of
+        their distance instead, with a zero gradient or the direction away from the grid.
+        """
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
         p = points.reshape(-1, 3)
-        clamped = np.clip(p, self.first_centre, self.upper_centre)
-        outside = np.linalg.norm(p - clamped, axis=1)
-        u = (clamped - self.first_centre) / self.resolution
-        n = np.array(self.shape)
-        i0 = np.minimum(np.floor(u).astype(np.int64), np.maximum(n - 2, 0))
-        f = u - i0
-        v = self.values
-        x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
-        x1, y1, z1 = (
-            np.minimum(x0 + 1, n[0] - 1),
-            np.minimum(y0 + 1, n[1] - 1),
-            np.minimum(z0 + 1, n[2] - 1),
-        )
-        c000, c100, c010, c110 = v[x0, y0, z0], v[x1, y0, z0], v[x0, y1, z0], v[x1, y1, z0]
-        c001, c101, c011, c111 = v[x0, y0, z1], v[x1, y0, z1], v[x0, y1, z1], v[x1, y1, z1]
-        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
-        c00 = c000 + fx * (c100 - c000)
-        c10 = c010 + fx * (c110 - c010)
-        c01 = c001 + fx * (c101 - c001)
-        c11 = c011 + fx * (c111 - c011)
-        c0 = c00 + fy * (c10 - c00)
-        c1 = c01 + fy * (c11 - c01)
-        value = c0 + fz * (c1 - c0) + outside
-        dx0 = (c100 - c000) + fy * ((c110 - c010) - (c100 - c000))
-        dx1 = (c101 - c001) + fy * ((c111 - c011) - (c101 - c001))
-        gx = dx0 + fz * (dx1 - dx0)
-        gy = (c10 - c00) + fz * ((c11 - c01) - (c10 - c00))
-        gz = c1 - c0
-        grad = np.stack([gx, gy, gz], axis=1) / self.resolution
-        flat = np.linalg.norm(grad, axis=1) < 0.5
-        if np.any(flat):
-            grad[flat] = self._box_direction(clamped[flat])
+        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
+        gap = p - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        value = self.padding + outside
+        grad = np.zeros_like(p)
         away = outside > 0
-        if np.any(away):
-            grad[away] = (p[away] - clamped[away]) / outside[away, None]
+        grad[away] = gap[away] / outside[away, None]
+        inner = np.flatnonzero(~away)
+        n = np.array(self.shape)
+        if np.isfinite(near) and len(inner):
+            u = np.rint((p[inner] - self.first_centre) / self.resolution).astype(np.int64)
+            u = np.minimum(np.maximum(u, 0), n - 1)
+            bound = self.values[u[:, 0], u[:, 1], u[:, 2]] - 0.87 * self.resolution
+            value[inner] = bound
+            inner = inner[bound < near]
+        if len(inner):
+            value[inner], grad[inner] = self._exact(p[inner])
         return value.reshape(lead), grad.reshape((*lead, 3))
 
-    def _box_direction(self, points: np.ndarray) -> np.ndarray:
-        """Unit direction of increasing distance from the nearest voxel box of the other kind.
+    def _exact(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance and gradient at points (k, 3) inside the padded grid.
 
-        Where trilinear values are flat (inside walls two voxels thick) their gradient vanishes;
-        the nearest box found by the transform still says which way is out.
+        The candidates are, for each of the 8 voxel centres around a point, the voxel box
+        nearest to that centre of the kind the point is not in (or that voxel itself when it is
+        of that kind); the value is the distance to the closest candidate. It is the exact
+        distance to the union of voxel boxes whenever the point's nearest box is among the
+        candidates, and its gradient is exact; trilinear interpolation of the same values
+        overestimates clearance next to edges and corners by up to half a voxel.
         """
-        idx = np.clip(
-            np.floor((points - self.first_centre) / self.resolution + 0.5).astype(np.int64),
-            0,
-            np.array(self.shape) - 1,
-        )
-        if self._nearest is None:
-            return np.zeros_like(points)
-        other = self._nearest[:, idx[:, 0], idx[:, 1], idx[:, 2]].T
-        centre = self.first_centre + other * self.resolution
-        h = 0.5 * self.resolution
-        closest = np.clip(points, centre - h, centre + h)
-        inside = self.values[idx[:, 0], idx[:, 1], idx[:, 2]] < 0
-        d = np.where(inside[:, None], closest - points, points - closest)
-        d += np.where(inside[:, None], 1e-9 * (centre - points), 0.0)
-        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        n = np.array(self.shape)
+        res, h = self.resolution, 0.5 * self.resolution
+        u = (p - self.first_centre) / res
+        own = np.minimum(np.maximum(np.rint(u).astype(np.int64), 0), n - 1)
+        inside = self.values[own[:, 0], own[:, 1], own[:, 2]] < 0
+        base = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), np.maximum(n - 2, 0))
+        best = np.full(len(p), np.inf)
+        closest = np.zeros_like(p)
+        for corner in itertools.product((0, 1), repeat=3):
+            c = np.minimum(base + corner, n - 1)
+            same = (self.values[c[:, 0], c[:, 1], c[:, 2]] < 0) == inside
+            box = np.where(same[:, None], self._nearest[:, c[:, 0], c[:, 1], c[:, 2]].T, c)
+            centre = self.first_centre + box * res
+            point = np.minimum(np.maximum(p, centre - h), centre + h)
+            gap = p - point
+            d = np.einsum("ka,ka->k", gap, gap)
+            better = d < best
+            best[better] = d[better]
+            closest[better] = point[better]
+        dist = np.sqrt(best)
+        direction = (p - closest) / np.maximum(dist, 1e-12)[:, None]
+        sign = np.where(inside, -1.0, 1.0)
+        return sign * dist, sign[:, None] * direction
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) at points (..., 3)."""

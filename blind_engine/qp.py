@@ -29,7 +29,7 @@ class PenaltyRows:
     #: row bounds (K,); -inf / +inf for one-sided rows
     lower: np.ndarray
     upper: np.ndarray
-    #: which of this group's slacks the row uses, (K,) in 0..n-1
+    #: which of this group's slacks the row uses, (K,) in 0..n-1 (unused slacks are dropped)
     slack: np.ndarray
     #: sign of the slack in the row, (K,): +1 for rows bounded below, -1 for rows bounded above
     sign: np.ndarray
@@ -73,6 +73,8 @@ class TrajectoryQP:
         slack = np.concatenate([g.slack + o for g, o in zip(groups, offsets, strict=False)])
         sign = np.concatenate([g.sign for g in groups]).astype(float)
         weight = np.concatenate([g.weight for g in groups]).astype(float)
+        used, slack = np.unique(slack, return_inverse=True)  # slacks no row uses are dropped
+        weight = weight[used]
         # fixed endpoints move to the bounds
         for fixed, q in ((0, start), (n_steps, goal)):
             hit = waypoint == fixed
@@ -107,10 +109,15 @@ class TrajectoryQP:
             rows_q.append(np.repeat(k[use], dof))
             cols_q.append((start_of[w - 1, None] + np.arange(dof)).reshape(-1))
             vals_q.append(coef[use, term].reshape(-1))
-        rows = np.concatenate([*rows_q, k])
+        # rows in the order of their slacks' blocks, as the multistage factorisation expects
+        row_order = np.argsort(slack_col[slack], kind="stable")
+        position = np.empty_like(row_order)
+        position[row_order] = k
+        rows = position[np.concatenate([*rows_q, k])]
         cols = np.concatenate([*cols_q, slack_col[slack]])
         vals = np.concatenate([*vals_q, sign])
         G = sp.csc_matrix((vals, (rows, cols)), shape=(len(lower), n))
+        lower, upper = lower[row_order], upper[row_order]
 
         # smoothness sum ||q_{t+1} - q_t||^2 over variable blocks, upper triangle only
         diag = np.zeros(n)

@@ -11,6 +11,8 @@ constraints hold.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -22,6 +24,7 @@ from blind_engine.distance_field import DistanceField
 from blind_engine.kinematics import KinematicsBatch, SphereCfg, SphereKinematics
 from blind_engine.qp import PenaltyRows, TrajectoryQP, smoothness
 from blind_engine.robot_model import RobotSpec
+from blind_engine.self_collision import SelfCollision, SelfContacts
 
 
 @dataclass(frozen=True)
@@ -30,9 +33,11 @@ class TrajOptCfg:
 
     #: number of steps T; the trajectory has T + 1 waypoints
     n_steps: int = 40
-    #: safe distance d_s to observed obstacles and between links, metres
+    #: safe distance d_s to observed obstacles, metres
     safe_distance: float = 0.03
-    #: sphere-obstacle and sphere-sphere pairs closer than d_s + margin are linearised, metres
+    #: distance kept between links that may collide, metres (their spheres are conservative)
+    self_distance: float = 0.01
+    #: pairs closer than the required distance plus this margin are linearised, metres
     margin: float = 0.05
     #: interpolated configurations checked between consecutive waypoints
     substeps: int = 2
@@ -117,11 +122,14 @@ class TrajOptResult:
 class Term(Protocol):
     """An extra penalised term of the merit, e.g. the pose constraints (1d) of Guided TrajOpt."""
 
-    def penalty(self, trajectory: np.ndarray) -> float:
-        """Weighted l1 violation of the term at a trajectory."""
+    def penalty(self, trajectory: np.ndarray, mu: float) -> float:
+        """Weighted l1 violation of the term at a trajectory, given the collision penalty mu."""
 
-    def rows(self, trajectory: np.ndarray) -> PenaltyRows:
+    def rows(self, trajectory: np.ndarray, mu: float) -> PenaltyRows:
         """The term linearised at a trajectory."""
+
+    def satisfied(self, trajectory: np.ndarray) -> bool:
+        """Whether the term holds within its tolerance (if not, the penalty keeps growing)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,16 +137,26 @@ class _Evaluation:
     """Kinematics and constraint values at one trajectory."""
 
     batch: KinematicsBatch
-    #: signed distance of each sphere to the map at each checked configuration, (M, S)
+    #: signed distance of each moving sphere to the map at each checked configuration, (M, S')
     env: np.ndarray
     env_grad: np.ndarray
-    #: sphere-pair distances (M, P)
-    pair: np.ndarray
-    #: violation sums (collision m, steps rad) and largest violation
+    #: distance each moving sphere must keep at each configuration, (M, S')
+    env_req: np.ndarray
+    #: self-collision contacts at the waypoints, and their required distances
+    contacts: SelfContacts
+    self_req: np.ndarray
+    #: violation sums (collision m, steps rad), largest violation, penalty of extra terms
     collision_sum: float
     step_sum: float
     worst: float
     extra: float
+
+
+@functools.lru_cache(maxsize=8)
+def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinematics, SelfCollision]:
+    """Sphere kinematics and self-collision model of a robot, built once per robot and covering."""
+    kinematics = SphereKinematics(robot, spheres)
+    return kinematics, SelfCollision(kinematics)
 
 
 def random_initial_trajectory(
@@ -163,12 +181,17 @@ class TrajOpt:
     def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg | None = None):
         self.robot, self.field = robot, field
         self.cfg = cfg or TrajOptCfg()
-        self.kinematics = SphereKinematics(robot, self.cfg.spheres)
+        self.kinematics, self.self_collision = robot_geometry(robot, self.cfg.spheres)
         c = self.cfg
         alpha = np.arange(c.substeps + 1) / (c.substeps + 1)
         #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m]
         self._seg = np.append(np.repeat(np.arange(c.n_steps), c.substeps + 1), c.n_steps - 1)
         self._alpha = np.append(np.tile(alpha, c.n_steps), 1.0)
+        #: time of each configuration in steps from the start and from the goal
+        self._from_start = self._seg + self._alpha
+        self._from_goal = c.n_steps - self._from_start
+        #: spheres that move with the group (the base's cannot avoid anything)
+        self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
         self._times = {"fk": 0.0, "distance": 0.0, "qp": 0.0}
 
     def solve(
@@ -182,26 +205,85 @@ class TrajOpt:
         a = self._alpha[:, None]
         return (1 - a) * traj[self._seg] + a * traj[self._seg + 1]
 
+    def _env(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (M, S') of the moving spheres to the map, and its gradient."""
+        c, radius = self.cfg, self.kinematics.spheres.radius[self._moving]
+        near = c.safe_distance + c.margin + radius.max()
+        value, grad = self.field.query(batch.centres[:, self._moving], near)
+        return value - radius, grad
+
+    def _prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
+        """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
+
+        A start or goal closer than d_s to the map or to itself cannot be moved; the required
+        distance rises from the endpoint's own distance by d_s per step away from it.
+        """
+        c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
+        batch = self.kinematics.evaluate(np.array([start, goal]))
+        env, _ = self._env(batch)
+        ramp_s, ramp_g = self._from_start[:, None], self._from_goal[:, None]
+        self._env_req = np.minimum.reduce(
+            [
+                np.full((len(self._seg), len(self._moving)), c.safe_distance),
+                env[0] - tol + c.safe_distance * ramp_s,
+                env[1] - tol + c.safe_distance * ramp_g,
+            ]
+        )
+        ends = self.self_collision.contacts(batch, np.inf)
+        self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
+        self._self_end[ends.config, ends.key] = ends.value - tol
+
+    def _swept_required(self, batch: KinematicsBatch) -> np.ndarray:
+        """Required map distance per configuration and moving sphere, (M, S'), grown by half the
+        sphere's displacement to its neighbouring configurations: by the field's 1-Lipschitz
+        bound the sphere then keeps d_s along the whole motion between checked configurations,
+        not only at them (continuous collision checking with swept spheres)."""
+        centres = batch.centres[:, self._moving]
+        step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
+        moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
+        relaxed = self._env_req < self.cfg.safe_distance
+        return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
+
+    def _self_required(self, m: np.ndarray, key: np.ndarray) -> np.ndarray:
+        d = self.cfg.self_distance
+        from_start = self._self_end[0, key] + d * self._from_start[m]
+        from_goal = self._self_end[1, key] + d * self._from_goal[m]
+        return np.minimum(np.minimum(from_start, from_goal), d)
+
     def _evaluate(self, traj: np.ndarray, terms: Sequence[Term], mu: float) -> _Evaluation:
-        c, s = self.cfg, self.kinematics.spheres
+        c = self.cfg
         t0 = time.perf_counter()
         batch = self.kinematics.evaluate(self._configs(traj))
         t1 = time.perf_counter()
-        env, grad = self.field.query(batch.centres)
-        env = env - s.radius
-        i, j = s.self_pairs[:, 0], s.self_pairs[:, 1]
-        pair = np.linalg.norm(batch.centres[:, i] - batch.centres[:, j], axis=2)
-        pair -= s.radius[i] + s.radius[j]
+        env, grad = self._env(batch)
+        every = c.substeps + 1
+        waypoints = KinematicsBatch(*(a[::every] for a in dataclasses.astuple(batch)))
+        contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
+        contacts = dataclasses.replace(contacts, config=contacts.config * every)
+        self_req = self._self_required(contacts.config, contacts.key)
         t2 = time.perf_counter()
         self._times["fk"] += t1 - t0
         self._times["distance"] += t2 - t1
-        col = np.maximum(c.safe_distance - env, 0.0)
-        slf = np.maximum(c.safe_distance - pair, 0.0)
+        # l1 over segments of the largest violation in each (one slack per segment in the QP)
+        per_segment = np.zeros(c.n_steps)
+        env_req = self._swept_required(batch)
+        np.maximum.at(per_segment, self._seg, np.maximum(env_req - env, 0.0).max(axis=1))
+        slf = np.maximum(self_req - contacts.value, 0.0)
+        np.maximum.at(per_segment, self._seg[contacts.config], slf)
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
-        worst = max(col.max(initial=0.0), slf.max(initial=0.0), step.max(initial=0.0))
-        extra = sum(term.penalty(traj) for term in terms)
+        worst = max(per_segment.max(), step.max())
+        extra = sum(term.penalty(traj, mu) for term in terms)
         return _Evaluation(
-            batch, env, grad, pair, float(col.sum() + slf.sum()), float(step.sum()), worst, extra
+            batch,
+            env,
+            grad,
+            env_req,
+            contacts,
+            self_req,
+            float(per_segment.sum()),
+            float(step.sum()),
+            worst,
+            extra,
         )
 
     def _merit(self, traj: np.ndarray, ev: _Evaluation, mu: float) -> float:
@@ -209,44 +291,53 @@ class TrajOpt:
 
     def _rows(self, traj: np.ndarray, ev: _Evaluation, mu: float) -> list[PenaltyRows]:
         """Collision, self-collision and step rows linearised at a trajectory."""
-        c, kin, s = self.cfg, self.kinematics, self.kinematics.spheres
-        near = c.safe_distance + c.margin
+        c, kin = self.cfg, self.kinematics
         configs = self._configs(traj)
         t0 = time.perf_counter()
-        inner = (np.arange(len(configs)) > 0) & (np.arange(len(configs)) < len(configs) - 1)
-        m, k = np.nonzero((ev.env < near) & inner[:, None])
+        inner = np.zeros(len(configs), dtype=bool)
+        inner[1:-1] = True
+        m, k = np.nonzero((ev.env < ev.env_req + c.margin) & inner[:, None])
         normal = ev.env_grad[m, k]
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        env_rows = kin.normal_rows(ev.batch, m, k, normal)
-        env_value = ev.env[m, k]
-        pm, pk = np.nonzero((ev.pair < near) & inner[:, None])
-        a, b = s.self_pairs[pk, 0], s.self_pairs[pk, 1]
-        diff = ev.batch.centres[pm, a] - ev.batch.centres[pm, b]
-        pn = diff / np.maximum(np.linalg.norm(diff, axis=1, keepdims=True), 1e-12)
-        pair_rows = kin.normal_rows(ev.batch, pm, a, pn) - kin.normal_rows(ev.batch, pm, b, pn)
+        env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
+        sc = ev.contacts
+        keep = inner[sc.config] & (sc.value < ev.self_req + c.margin)
+        sc = SelfContacts(*(a[keep] for a in dataclasses.astuple(sc)))
+        self_rows = self.self_collision.rows(ev.batch, sc)
         self._times["fk"] += time.perf_counter() - t0
-        cm = np.concatenate([m, pm])
-        grad = np.concatenate([env_rows, pair_rows])
-        value = np.concatenate([env_value, ev.pair[pm, pk]])
-        groups = [self._distance_rows(cm, grad, value, configs, mu), self._step_rows(mu)]
-        return groups
+        rows = self._distance_rows(
+            np.concatenate([m, sc.config]),
+            np.concatenate([env_rows, self_rows]),
+            np.concatenate([ev.env[m, k], sc.value]),
+            np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
+            configs,
+            mu,
+        )
+        return [rows, self._step_rows(mu)]
 
     def _distance_rows(
-        self, m: np.ndarray, grad: np.ndarray, value: np.ndarray, configs: np.ndarray, mu: float
+        self,
+        m: np.ndarray,
+        grad: np.ndarray,
+        value: np.ndarray,
+        required: np.ndarray,
+        configs: np.ndarray,
+        mu: float,
     ) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s >= d_s for each (configuration m) row."""
+        """value + grad . (q(m) - q0(m)) + s_seg(m) >= required, one row per (configuration m)
+        pair; the rows of a segment share one slack, which keeps the multistage blocks small."""
         seg, alpha = self._seg[m], self._alpha[m][:, None]
         coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
         n = len(m)
-        lower = self.cfg.safe_distance - value + np.einsum("kd,kd->k", grad, configs[m])
+        lower = required - value + np.einsum("kd,kd->k", grad, configs[m])
         return PenaltyRows(
             waypoint=np.stack([seg, seg + 1], axis=1),
             coef=coef,
             lower=lower,
             upper=np.full(n, np.inf),
-            slack=np.arange(n),
+            slack=seg,
             sign=np.ones(n),
-            weight=np.full(n, mu),
+            weight=np.full(self.cfg.n_steps, mu),
         )
 
     def _step_rows(self, mu: float) -> PenaltyRows:
@@ -274,6 +365,7 @@ class TrajOpt:
         t_begin = time.perf_counter()
         self._times = {"fk": 0.0, "distance": 0.0, "qp": 0.0}
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
+        self._prepare(start, goal)
         if init is None:
             traj = np.linspace(start, goal, c.n_steps + 1)
         else:
@@ -293,7 +385,7 @@ class TrajOpt:
             while not converged and iterations < c.max_iterations:
                 iterations += 1
                 merit = self._merit(traj, ev, mu)
-                groups = self._rows(traj, ev, mu) + [term.rows(traj) for term in terms]
+                groups = self._rows(traj, ev, mu) + [term.rows(traj, mu) for term in terms]
                 t1 = time.perf_counter()
                 qp = TrajectoryQP(start, goal, c.n_steps, groups)
                 self._times["qp"] += time.perf_counter() - t1
@@ -323,12 +415,17 @@ class TrajOpt:
                         break
             if status:
                 break
-            if ev.worst <= c.constraint_tol:
+            hold = ev.worst <= c.constraint_tol
+            met = all(term.satisfied(traj) for term in terms)
+            verdict = "constraints hold" if hold else "constraints violated"
+            if hold and not met:
+                verdict += ", targets unmet"
+            if hold and met:
                 status = "converged" if converged else "iteration limit, constraints hold"
             elif iterations >= c.max_iterations:
-                status = "iteration limit with constraints violated"
+                status = f"iteration limit, {verdict}"
             elif mu * c.penalty_factor > c.penalty_max:
-                status = "penalty limit with constraints violated"
+                status = f"penalty limit, {verdict}"
             else:
                 mu *= c.penalty_factor
                 trust = max(trust, c.trust_init)

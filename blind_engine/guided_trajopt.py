@@ -1,0 +1,195 @@
+"""Guided TrajOpt, formulation (1) of the paper: TrajOpt plus end-effector pose targets (1d).
+
+Each target asks the gripper frame at one waypoint to reach a position (and optionally a
+rotation). Targets enter as l1 penalties of fixed weight, linearised with pinocchio's frame
+Jacobian, with a weight that grows with (and stays below) the collision penalty. When the solve
+ends in collision, the targets it did not meet are dropped and the problem is solved again (all
+of them if every target was met): a target that cannot be reached without collision is reported
+unmet and never makes the solve fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from blind_engine.distance_field import DistanceField
+from blind_engine.kinematics import SphereKinematics
+from blind_engine.qp import PenaltyRows
+from blind_engine.robot_model import RobotSpec
+from blind_engine.trajopt import Profile, TrajOpt, TrajOptCfg, TrajOptResult
+
+
+@dataclass(frozen=True, eq=False)
+class PoseTarget:
+    """The gripper pose wanted at one waypoint: F_k at step tau in (1d)."""
+
+    #: waypoint index tau, 0..T
+    step: int
+    #: wanted gripper position in the base frame, metres, shape (3,)
+    position: np.ndarray
+    #: wanted gripper rotation (3, 3), or None for position only
+    rotation: np.ndarray | None = None
+    #: weight of the rotation error (rad) relative to the position error (m)
+    orientation_weight: float = 0.1
+
+    def __post_init__(self) -> None:
+        position = np.asarray(self.position, dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"position must be 3 finite numbers, got {self.position!r}")
+        object.__setattr__(self, "position", position)
+        if self.rotation is not None:
+            rotation = np.asarray(self.rotation, dtype=float)
+            if rotation.shape != (3, 3) or not np.allclose(
+                rotation.T @ rotation, np.eye(3), atol=1e-6
+            ):
+                raise ValueError(f"rotation must be a 3x3 rotation matrix, got {self.rotation!r}")
+            object.__setattr__(self, "rotation", rotation)
+        if self.orientation_weight < 0:
+            raise ValueError(f"orientation_weight must be >= 0, got {self.orientation_weight}")
+
+
+@dataclass(frozen=True)
+class GuidanceCfg:
+    """How pose targets are weighted and when they count as met."""
+
+    #: l1 weight of a target's largest position error (per metre) relative to the collision
+    #: penalty; below 1 so that collision avoidance wins over an unreachable target
+    target_ratio: float = 0.1
+    #: a target is met when every position coordinate is within this, metres
+    position_tol: float = 1e-3
+    #: and, if it has a rotation, the rotation error (angle of R_target^T R) is within this, rad
+    orientation_tol: float = 0.01
+
+
+class PoseTerm:
+    """Penalised pose targets: one slack for each target's position, one for its rotation."""
+
+    def __init__(
+        self, kinematics: SphereKinematics, targets: Sequence[PoseTarget], cfg: GuidanceCfg
+    ) -> None:
+        self.kinematics, self.targets, self.cfg = kinematics, tuple(targets), cfg
+
+    def errors(self, trajectory: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per target, position error (3,) and rotation error log3(R_target^T R) (3,)."""
+        out = []
+        for target in self.targets:
+            p, R, _ = self.kinematics.ee_pose(trajectory[target.step])
+            r = np.zeros(3) if target.rotation is None else pin.log3(target.rotation.T @ R)
+            out.append((p - target.position, r))
+        return out
+
+    def penalty(self, trajectory: np.ndarray, mu: float) -> float:
+        """Weighted largest position and rotation errors, summed over targets."""
+        w = self.cfg.target_ratio * mu
+        total = 0.0
+        for target, (dp, dr) in zip(self.targets, self.errors(trajectory), strict=True):
+            total += w * np.abs(dp).max() + w * target.orientation_weight * np.abs(dr).max()
+        return float(total)
+
+    def rows(self, trajectory: np.ndarray, mu: float) -> PenaltyRows:
+        """|e0 + J (q_tau - q0_tau)| <= s per coordinate, position and rotation separately."""
+        dof = trajectory.shape[1]
+        coefs, rhs, slack, weights, steps = [], [], [], [], []
+        for target in self.targets:
+            q0 = trajectory[target.step]
+            p, R, jac = self.kinematics.ee_pose(q0)
+            blocks = [(jac[:3], p - target.position, 1.0)]
+            if target.rotation is not None:
+                local = target.rotation.T @ R
+                jr = pin.Jlog3(local) @ R.T @ jac[3:]
+                blocks.append((jr, pin.log3(local), target.orientation_weight))
+            for J, e, w in blocks:
+                coefs.append(J)
+                rhs.append(J @ q0 - e)
+                slack.append(np.full(3, len(weights)))
+                steps.append(np.full(3, target.step))
+                weights.append(w * self.cfg.target_ratio * mu)
+        coef = np.concatenate(coefs)
+        b = np.concatenate(rhs)
+        n = len(b)
+        step = np.concatenate(steps)
+        both = np.concatenate
+        pad = np.zeros((n, dof))
+        return PenaltyRows(
+            waypoint=both([np.stack([step, np.full(n, -1)], 1)] * 2),
+            coef=both([np.stack([coef, pad], 1)] * 2),
+            lower=both([np.full(n, -np.inf), b]),
+            upper=both([b, np.full(n, np.inf)]),
+            slack=both([np.concatenate(slack)] * 2),
+            sign=both([-np.ones(n), np.ones(n)]),
+            weight=np.array(weights),
+        )
+
+    def satisfied(self, trajectory: np.ndarray) -> bool:
+        """Whether every target is met."""
+        return all(self.met(trajectory))
+
+    def met(self, trajectory: np.ndarray) -> tuple[bool, ...]:
+        """Whether each target is met within the tolerances."""
+        cfg = self.cfg
+        return tuple(
+            bool(np.abs(dp).max() <= cfg.position_tol)
+            and (t.rotation is None or bool(np.linalg.norm(dr) <= cfg.orientation_tol))
+            for t, (dp, dr) in zip(self.targets, self.errors(trajectory), strict=True)
+        )
+
+
+class GuidedTrajOpt(TrajOpt):
+    """TrajOpt with end-effector pose targets along the trajectory (Guided TrajOpt, (1))."""
+
+    def __init__(
+        self,
+        robot: RobotSpec,
+        field: DistanceField,
+        cfg: TrajOptCfg | None = None,
+        guidance: GuidanceCfg | None = None,
+    ) -> None:
+        super().__init__(robot, field, cfg)
+        self.guidance = guidance or GuidanceCfg()
+
+    def solve(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        targets: Sequence[PoseTarget] = (),
+        init: np.ndarray | None = None,
+    ) -> TrajOptResult:
+        """Optimise a trajectory that passes the targets where it can while staying safe."""
+        for target in targets:
+            if not 0 <= target.step <= self.cfg.n_steps:
+                raise ValueError(f"target step {target.step} is outside 0..{self.cfg.n_steps}")
+        targets = tuple(targets)
+        active = targets
+        runs = []
+        while True:
+            terms = (PoseTerm(self.kinematics, active, self.guidance),) if active else ()
+            runs.append(self._optimise(start, goal, init, terms))
+            if runs[-1].success or not active:
+                break
+            # targets that hold at a colliding result are kept; the others are dropped, and
+            # if all hold, every target goes: collision avoidance wins over guidance
+            met = terms[0].met(runs[-1].trajectory)
+            active = tuple(t for t, ok in zip(active, met, strict=True) if ok and not all(met))
+        final = runs[-1]
+        status = final.status if len(runs) == 1 else f"{final.status} after dropping targets"
+        return dataclasses.replace(
+            final,
+            status=status,
+            targets_met=PoseTerm(self.kinematics, targets, self.guidance).met(final.trajectory)
+            if targets
+            else (),
+            iterations=sum(r.iterations for r in runs),
+            qp_solves=sum(r.qp_solves for r in runs),
+            solve_time=sum(r.solve_time for r in runs),
+            profile=Profile(
+                *(
+                    sum(getattr(r.profile, f) for r in runs)
+                    for f in ("fk", "distance", "qp", "other")
+                )
+            ),
+        )
