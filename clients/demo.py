@@ -9,7 +9,6 @@ the demo itself die, by the kernel: PR_SET_PDEATHSIG), then SIGKILL if it does n
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import signal
@@ -20,8 +19,7 @@ import time
 from pathlib import Path
 from typing import IO
 
-#: Linux prctl option: signal the child when its parent dies
-PR_SET_PDEATHSIG = 1
+from services.zenoh_config import die_with_parent
 
 
 def free_port() -> int:
@@ -29,10 +27,6 @@ def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
-
-
-def _die_with_parent() -> None:
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def spawn(args: list[str], log: IO[bytes] | int | None) -> subprocess.Popen:
@@ -44,7 +38,7 @@ def spawn(args: list[str], log: IO[bytes] | int | None) -> subprocess.Popen:
         stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,
         env=env,
-        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        preexec_fn=die_with_parent,
     )
 
 

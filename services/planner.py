@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import multiprocessing
 import secrets
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
-from typing import TYPE_CHECKING
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,12 +31,18 @@ from services.messages import (
     decode,
     encode,
 )
-from services.remote_critic import RemoteCritic, RemoteCriticCfg, SessionInfo
+from services.remote_critic import (
+    RemoteCritic,
+    RemoteCriticCfg,
+    SessionInfo,
+    SessionStoppedError,
+)
 from services.zenoh_config import (
     Keys,
     RemoteError,
     add_zenoh_args,
     cfg_from_args,
+    die_with_parent,
     open_session,
     query,
     reply_with,
@@ -45,10 +52,12 @@ from services.zenoh_config import (
 if TYPE_CHECKING:
     import zenoh
 
-    from blind_engine.blind import EpisodeResult
-    from blind_engine.robot_model import RobotSpec
+    from blind_engine.critique import Accept, Candidate, Critique
 
 log = logging.getLogger(__name__)
+
+#: session workers are spawned, not forked: a fork would copy the zenoh runtime's threads
+_SPAWN = multiprocessing.get_context("spawn")
 
 
 @dataclass(frozen=True)
@@ -80,14 +89,6 @@ class SessionRun:
     started: float
     result: ResultMsg | None = None
     finished: float = 0.0
-
-
-@lru_cache(maxsize=8)
-def robot_for_head(head: tuple[float, float]) -> RobotSpec:
-    """The planning group's RobotSpec with the head at (pan, tilt); cached per head."""
-    from sim_scenes.robot import planning_spec
-
-    return planning_spec(head=head)
 
 
 class PlannerService:
@@ -220,21 +221,7 @@ class PlannerService:
         run = self.runs[sid]
         request = run.request
         try:
-            outcome = self._solve(run)
-            trajectory = (
-                np.zeros((0, 8)) if outcome.trajectory is None else np.asarray(outcome.trajectory)
-            )
-            fields = dict(
-                status=outcome.status,
-                success=bool(outcome.success),
-                accepted=any(r.labels is None for r in outcome.records),
-                teaching_effort=int(
-                    run.critic.shown if outcome.teaching_effort is None else outcome.teaching_effort
-                ),
-                path_length=float(outcome.path_length or 0.0),
-                iterations=len(outcome.records),
-                trajectory=trajectory,
-            )
+            fields = self._solve(run)
         except Exception as err:  # the session ends with its reason; the planner keeps serving
             if not isinstance(err, (RemoteError, MessageError, ValueError, RuntimeError)):
                 log.exception("session %s failed", sid)
@@ -270,37 +257,47 @@ class PlannerService:
             run.critic.waited,
         )
 
-    def _solve(self, run: SessionRun) -> EpisodeResult:
-        """Fetch the world's problem and map, and run the method against the remote critic."""
-        from blind_engine.methods import MethodCfg, Problem, make_method
-        from blind_engine.occupancy import OccupancyGrid
+    def _solve(self, run: SessionRun) -> dict[str, Any]:
+        """Fetch the world's problem and map, run the method in a worker process, relay reviews.
 
+        The method runs in its own process because long native calls (pinocchio, PIQP) hold
+        the GIL for seconds, which would starve this process's zenoh callbacks (measured: 3.9 s).
+        """
         request = run.request
         problem = self._fetch(request.world, "problem", ProblemMsg)
         observation = self._fetch(request.world, "observation", Observation)
-        run.critic.info = SessionInfo(
-            run.critic.info.session,
-            request.world,
-            request.critic,
-            self.ident,
-            request.method,
-            request.budget,
-            problem.joint_names,
+        info = run.critic.info
+        run.critic.info = replace(info, joint_names=problem.joint_names)
+        here, there = _SPAWN.Pipe()
+        worker = _SPAWN.Process(
+            target=session_worker,
+            args=(there, request, encode(problem), encode(observation)),
+            name=f"blind-session-{info.session}",
+            daemon=True,
         )
-        grid = OccupancyGrid(
-            observation.grid_origin, observation.resolution, observation.grid_states
-        )
-        robot = robot_for_head((float(problem.head[0]), float(problem.head[1])))
-        base = MethodCfg()
-        blind_cfg = replace(
-            base.blind, budget=request.budget, features=request.features or base.blind.features
-        )
-        method = make_method(request.method, robot, replace(base, blind=blind_cfg))
-        return method.run(
-            Problem(start=problem.start_q, goal=problem.goal_q, grid=grid, task=problem.task),
-            run.critic,
-            np.random.default_rng(request.seed),
-        )
+        worker.start()
+        there.close()
+        try:
+            while True:
+                if not here.poll(0.5):
+                    if not worker.is_alive():
+                        raise RuntimeError(f"session worker exited with code {worker.exitcode}")
+                    if self.stop.is_set():
+                        raise SessionStoppedError("planner stopped while planning")
+                    continue
+                kind, body = here.recv()
+                if kind == "review":
+                    here.send(run.critic.review(body))
+                elif kind == "error":
+                    raise RuntimeError(body)
+                else:
+                    return body
+        finally:
+            here.close()
+            worker.join(2.0)
+            if worker.is_alive():
+                worker.kill()
+                worker.join(5.0)
 
     def _fetch(self, world: str, what: str, cls: type) -> object:
         """Query a world's problem or observation, retrying until world_timeout."""
@@ -318,6 +315,68 @@ class PlannerService:
         self.stop.set()
         for thread in self._threads:
             thread.join(timeout)
+
+
+class PipeCritic:
+    """The worker's Critic: each review goes to the planner process, which asks over zenoh."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        """Send the candidate to the planner process and wait for its verdict."""
+        self.conn.send(("review", candidate))
+        return self.conn.recv()
+
+
+def session_worker(
+    conn: Connection, request: SolveRequest, problem: bytes, observation: bytes
+) -> None:
+    """Body of a session's worker process: run the method, send back the result fields."""
+    die_with_parent()
+    try:
+        from blind_engine.methods import MethodCfg, Problem, make_method
+        from blind_engine.occupancy import OccupancyGrid
+        from sim_scenes.robot import planning_spec
+
+        task = decode(ProblemMsg, problem)
+        seen = decode(Observation, observation)
+        grid = OccupancyGrid(seen.grid_origin, seen.resolution, seen.grid_states)
+        robot = planning_spec(head=(float(task.head[0]), float(task.head[1])))
+        base = MethodCfg()
+        blind_cfg = replace(
+            base.blind, budget=request.budget, features=request.features or base.blind.features
+        )
+        method = make_method(request.method, robot, replace(base, blind=blind_cfg))
+        outcome = method.run(
+            Problem(start=task.start_q, goal=task.goal_q, grid=grid, task=task.task),
+            PipeCritic(conn),
+            np.random.default_rng(request.seed),
+        )
+        shown = len(outcome.records)
+        conn.send(
+            (
+                "result",
+                dict(
+                    status=outcome.status,
+                    success=bool(outcome.success),
+                    accepted=any(r.labels is None for r in outcome.records),
+                    teaching_effort=int(
+                        shown if outcome.teaching_effort is None else outcome.teaching_effort
+                    ),
+                    path_length=float(outcome.path_length or 0.0),
+                    iterations=shown,
+                    trajectory=np.zeros((0, 8))
+                    if outcome.trajectory is None
+                    else outcome.trajectory,
+                ),
+            )
+        )
+    except (EOFError, BrokenPipeError):
+        return  # the planner ended the session (critic timeout, shutdown)
+    except Exception as err:  # reported to the planner, which ends the session with it
+        log.exception("session worker failed")
+        conn.send(("error", f"planning failed: {type(err).__name__}: {err}"))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

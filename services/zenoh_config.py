@@ -8,9 +8,11 @@ loopback port, connect to `tcp/127.0.0.1:7447`. Every role takes `--zenoh-config
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import logging
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -26,6 +28,9 @@ if TYPE_CHECKING:
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 #: any free loopback port, so that gossip can join peers into a full mesh
 ANY_LOOPBACK = "tcp/127.0.0.1:0"
+
+#: Linux prctl option: the signal a process gets when its parent dies
+PR_SET_PDEATHSIG = 1
 
 M = TypeVar("M", bound=Message)
 log = logging.getLogger(__name__)
@@ -172,6 +177,12 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def die_with_parent() -> None:
+    """Ask Linux to SIGTERM this process when its parent dies (no orphans); no-op elsewhere."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def query(
