@@ -48,7 +48,10 @@ class DistanceField:
         self._upper = self.first_centre + (np.array(self.shape) - 1) * res
         self.values, self._nearest = _signed_distance(occupied, res)
         #: lower bound of the distance at the border of the padded grid, metres
-        self.padding = max(pad - 1, 0) * res if np.any(occupied) else FAR
+        if self._nearest is None:  # one kind only: FAR everywhere (or -FAR)
+            self.padding = float(self.values.flat[0])
+        else:
+            self.padding = max(pad - 1, 0) * res
 
     @property
     def upper_centre(self) -> np.ndarray:
@@ -72,7 +75,7 @@ class DistanceField:
         grad = np.zeros_like(p)
         away = outside > 0
         grad[away] = gap[away] / outside[away, None]
-        inner = np.flatnonzero(~away)
+        inner = np.flatnonzero(~away) if self._nearest is not None else np.zeros(0, dtype=int)
         n = np.array(self.shape)
         if np.isfinite(near) and len(inner):
             u = np.rint((p[inner] - self.first_centre) / self.resolution).astype(np.int64)
