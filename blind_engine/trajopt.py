@@ -215,8 +215,9 @@ class TrajOpt:
     def _prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
         """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
 
-        A start or goal closer than d_s to the map or to itself cannot be moved; the required
-        distance rises from the endpoint's own distance by d_s per step away from it.
+        A start or goal closer than d_s to the map cannot be moved; the required distance rises
+        from the endpoint's own distance by d_s per step away from it. Self contacts: see
+        `_self_required`.
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
@@ -244,11 +245,11 @@ class TrajOpt:
         relaxed = self._env_req < self.cfg.safe_distance
         return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
 
-    def _self_required(self, m: np.ndarray, key: np.ndarray) -> np.ndarray:
-        d = self.cfg.self_distance
-        from_start = self._self_end[0, key] + d * self._from_start[m]
-        from_goal = self._self_end[1, key] + d * self._from_goal[m]
-        return np.minimum(np.minimum(from_start, from_goal), d)
+    def _self_required(self, key: np.ndarray) -> np.ndarray:
+        """Required distance of self contacts: self_distance, or less for a pair that is closer
+        at the start or goal (the spheres overlap conservatively at some rest poses), which
+        must then not get closer anywhere along the motion."""
+        return np.minimum(self._self_end[:, key].min(axis=0), self.cfg.self_distance)
 
     def _evaluate(self, traj: np.ndarray, terms: Sequence[Term], mu: float) -> _Evaluation:
         c = self.cfg
@@ -260,7 +261,7 @@ class TrajOpt:
         waypoints = KinematicsBatch(*(a[::every] for a in dataclasses.astuple(batch)))
         contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
         contacts = dataclasses.replace(contacts, config=contacts.config * every)
-        self_req = self._self_required(contacts.config, contacts.key)
+        self_req = self._self_required(contacts.key)
         t2 = time.perf_counter()
         self._times["fk"] += t1 - t0
         self._times["distance"] += t2 - t1

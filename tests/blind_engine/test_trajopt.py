@@ -1,0 +1,107 @@
+"""TrajOpt on PIQP: optimal in free space, clear of a wall by d_s, and blind to unsensed faces."""
+
+from __future__ import annotations
+
+import itertools
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+import walls
+
+from blind_engine.distance_field import DistanceField
+from blind_engine.occupancy import FREE, OccupancyGrid
+from blind_engine.robot_model import RobotSpec
+from blind_engine.trajopt import TrajOpt, TrajOptCfg, random_initial_trajectory
+from sim_scenes.ground_truth import GroundTruth
+from sim_scenes.robot import planning_spec
+from sim_scenes.scene import make_scene
+from sim_scenes.sensing import observe
+
+
+def clearance(
+    robot: RobotSpec, trajectory: np.ndarray, obstacle: coal.CollisionObject, per_step: int = 20
+) -> float:
+    """Smallest exact distance (coal) of the moving links to an obstacle along a trajectory."""
+    data, geoms = robot.model.createData(), robot.collision_model
+    gdata = geoms.createData()
+    best = np.inf
+    for a, b in itertools.pairwise(trajectory):
+        for s in np.linspace(0.0, 1.0, per_step, endpoint=False):
+            q = robot.to_pin(a + s * (b - a))
+            pin.updateGeometryPlacements(robot.model, data, geoms, gdata, q)
+            for i, geom in enumerate(geoms.geometryObjects):
+                if geom.parentJoint == 0:
+                    continue
+                link = coal.CollisionObject(geom.geometry, coal.Transform3s(gdata.oMg[i]))
+                d = coal.distance(link, obstacle, coal.DistanceRequest(), coal.DistanceResult())
+                best = min(best, d)
+    return best
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotSpec:
+    return planning_spec(head=(0.0, 0.6))
+
+
+def test_free_space_gives_the_optimal_straight_line(robot: RobotSpec) -> None:
+    free = OccupancyGrid(np.zeros(3), 0.05, np.full((10, 10, 10), FREE, dtype=np.uint8))
+    result = TrajOpt(robot, DistanceField(free)).solve(walls.START, walls.GOAL)
+    assert result.success and result.status == "converged"
+    n = result.trajectory.shape[0] - 1
+    straight = np.linspace(walls.START, walls.GOAL, n + 1)
+    np.testing.assert_allclose(result.trajectory, straight, atol=1e-6)
+    assert result.cost == pytest.approx(np.sum((walls.GOAL - walls.START) ** 2) / n, rel=1e-9)
+    assert result.path_length == pytest.approx(np.linalg.norm(walls.GOAL - walls.START))
+
+
+def test_wall_is_passed_with_safe_distance_on_every_segment(robot: RobotSpec) -> None:
+    cfg = TrajOptCfg()
+    straight = np.linspace(walls.START, walls.GOAL, cfg.n_steps + 1)
+    truth = GroundTruth(walls.wall_scene())
+    assert any(truth.check_trajectory(straight))
+    result = TrajOpt(robot, DistanceField(walls.wall_grid()), cfg).solve(walls.START, walls.GOAL)
+    assert result.success, result.status
+    assert np.isfinite(result.cost) and result.max_violation == 0.0
+    assert not any(truth.check_trajectory(result.trajectory))
+    wall = coal.CollisionObject(
+        coal.Box(*walls.WALL_SIZE), coal.Transform3s(np.eye(3), walls.WALL_CENTRE)
+    )
+    assert clearance(robot, result.trajectory, wall) >= cfg.safe_distance - 1e-3
+    assert np.abs(np.diff(result.trajectory, axis=0)).max() <= cfg.max_step + 1e-6
+
+
+@pytest.mark.slow
+def test_box_map_is_cleared_but_an_unsensed_face_is_hit() -> None:
+    scene = make_scene("box", 0)
+    observation = observe(scene)
+    robot = planning_spec(head=scene.head)
+    result = TrajOpt(robot, DistanceField(observation.to_grid())).solve(scene.start_q, scene.goal_q)
+    assert result.success, result.status
+    seen = coal.CollisionObject(observation.to_coal(), coal.Transform3s())
+    assert clearance(robot, result.trajectory, seen, per_step=5) > 0.0
+    unsensed = {s.name for s in scene.solids if not s.sensed}
+    contacts = [c for hits in GroundTruth(scene).check_trajectory(result.trajectory) for c in hits]
+    assert any(c.kind == "solid" and c.other in unsensed for c in contacts)
+
+
+def test_random_initial_trajectory_is_seeded_and_within_limits(robot: RobotSpec) -> None:
+    def draw(seed: int) -> np.ndarray:
+        rng = np.random.default_rng(seed)
+        return random_initial_trajectory(walls.START, walls.GOAL, 40, robot.lower, robot.upper, rng)
+
+    first = draw(7)
+    assert first.shape == (41, robot.dof)
+    np.testing.assert_array_equal(first, draw(7))
+    assert not np.array_equal(first, draw(8))
+    np.testing.assert_array_equal(first[[0, -1]], [walls.START, walls.GOAL])
+    assert np.all(first >= robot.lower) and np.all(first <= robot.upper)
+
+
+def test_bad_input_is_rejected_with_the_values(robot: RobotSpec) -> None:
+    planner = TrajOpt(robot, DistanceField(walls.wall_grid()))
+    with pytest.raises(ValueError, match="init must have shape"):
+        planner.solve(walls.START, walls.GOAL, init=np.zeros((5, robot.dof)))
+    with pytest.raises(ValueError, match="outside the joint limits"):
+        planner.solve(walls.START + 10.0, walls.GOAL)
