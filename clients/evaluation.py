@@ -26,7 +26,14 @@ from blind_engine.blind import BlindCfg, IterationRecord
 from blind_engine.critique import Accept, Candidate, Critique
 from blind_engine.experience_graph import ExperienceGraph, task_model
 from blind_engine.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
-from blind_engine.methods import LoopMethod, MethodCfg, Problem, build_experience, make_method
+from blind_engine.methods import (
+    METHOD_NAMES,
+    LoopMethod,
+    MethodCfg,
+    Problem,
+    build_experience,
+    make_method,
+)
 from blind_engine.occupancy import OccupancyGrid
 from blind_engine.robot_model import RobotSpec
 from clients.oracle import OracleCritic
@@ -38,51 +45,6 @@ from sim_scenes.sensing import observe
 #: file names inside the output directory
 RECORDS_FILE = "episodes.jsonl"
 ERRORS_FILE = "errors.jsonl"
-
-
-def parse_variations(text: str) -> tuple[int, ...]:
-    """Variation numbers from a count (`20` = 0..19) or a list of numbers and ranges (`0,3,5-7`).
-
-    A single variation is written as a range of one (`7-7`); ranges include both ends.
-    """
-    text = text.strip()
-    if text.isdigit():
-        count = int(text)
-        if count < 1:
-            raise ValueError(f"--variations count must be at least 1, got {text!r}")
-        return tuple(range(count))
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        low, sep, high = part.partition("-")
-        if not (low.isdigit() and (not sep or high.isdigit())):
-            raise ValueError(
-                f"--variations takes a count (20) or numbers and ranges (0,3,5-7, 100-119); "
-                f"cannot read {part!r} in {text!r}"
-            )
-        first, last = int(low), int(high) if sep else int(low)
-        if last < first:
-            raise ValueError(f"--variations range {part!r} ends before it starts")
-        out.extend(range(first, last + 1))
-    if len(set(out)) != len(out):
-        twice = sorted({v for v in out if out.count(v) > 1})
-        raise ValueError(f"--variations {text!r} names variations {twice} more than once")
-    return tuple(sorted(out))
-
-
-def parse_names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
-    """Comma-separated names, each one of `allowed`, or `all` for every one of them."""
-    if text.strip() == "all":
-        return tuple(allowed)
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in allowed]
-    if not names or unknown:
-        raise ValueError(
-            f"unknown {what} {unknown or text!r}; choose from {', '.join(allowed)} or 'all'"
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"{what} {text!r} names one more than once")
-    return names
 
 
 def _name_key(name: str) -> int:
@@ -110,15 +72,7 @@ class EvalCfg:
     #: task names (sim_scenes/tasks/*.toml)
     tasks: tuple[str, ...] = ("box", "stove")
     #: method names of blind_engine.methods.METHOD_NAMES
-    methods: tuple[str, ...] = (
-        "blind",
-        "grid_gto",
-        "graph_cartesian",
-        "grid_cartesian",
-        "pblind",
-        "rblind",
-        "trajopt",
-    )
+    methods: tuple[str, ...] = METHOD_NAMES
     #: variation numbers of each task
     variations: tuple[int, ...] = tuple(range(20))
     #: independent runs per variation (paper: 5)

@@ -8,14 +8,13 @@ from pathlib import Path
 import pytest
 
 from clients.cli import main as cli_main
+from clients.eval_cmd import parse_names, parse_variations
 from clients.eval_report import summarise
 from clients.evaluation import (
     EvalCfg,
     EvalResult,
     episode_seed,
     load_records,
-    parse_names,
-    parse_variations,
     plan_episodes,
     run_evaluation,
 )
