@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -141,6 +142,29 @@ def table_notes(
         f"Episodes per cell: {', '.join(map(str, episodes))}. Features: {', '.join(features)}. "
         "The paper's figures are in parentheses.",
     ]
+
+
+def render_diagnostics(records: Sequence[Record]) -> str:
+    """Per task and method: how episodes ended, and what the last rejected candidates hit."""
+    lines = ["# Why episodes ended as they did", ""]
+    lines += ["| task | method | episodes | statuses | contacts of last candidates (episodes) |"]
+    lines += ["|---|---|---|---|---|"]
+    groups: dict[tuple[str, str], list[Record]] = {}
+    for rec in records:
+        groups.setdefault((rec["task"], rec["method"]), []).append(rec)
+    for (task, method), recs in sorted(groups.items()):
+        statuses = Counter(r["status"] for r in recs)
+        contacts = Counter(
+            c for r in recs if not r["success"] for c in r["iterations"][-1].get("contacts", ())
+        )
+        lines.append(
+            f"| {task} | {method} | {len(recs)} | "
+            + "; ".join(f"{k} ({n})" for k, n in statuses.most_common())
+            + " | "
+            + "; ".join(f"{k} ({n})" for k, n in contacts.most_common(4))
+            + " |"
+        )
+    return "\n".join([*lines, ""])
 
 
 def _timings(recs: Sequence[Record], key: str) -> list[float]:
@@ -281,7 +305,7 @@ def plot_reward(record: Record, path: Path) -> None:
 def write_report(
     records: Sequence[Record], tasks: Sequence[str], methods: Sequence[str], out: Path
 ) -> dict:
-    """Write summary.json, table1.md, table2.md, the CSVs and plots to `out`; return the summary."""
+    """Write summary.json, the tables, diagnostics.md, CSVs and plots; return the summary."""
     out.mkdir(parents=True, exist_ok=True)
     summary = summarise(records)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
@@ -294,6 +318,7 @@ def write_report(
     (out / "table2.md").write_text(
         render_table("Table II: effect of human guidance", TABLE2_ROWS, summary, tasks, notes)
     )
+    (out / "diagnostics.md").write_text(render_diagnostics(records))
     write_csvs(records, summary, out)
     plot_effort_success(summary, methods, tasks, out / "effort_success.png")
     for task in tasks:

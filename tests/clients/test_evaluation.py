@@ -125,7 +125,8 @@ def test_cli_rejects_bad_arguments_with_a_message(capsys) -> None:
 #: the tiny real evaluation: one world, BLIND (graph, BIRL, Guided TrajOpt) and TRAJOPT, budget 2
 TINY = {"tasks": ("box",), "methods": ("blind", "trajopt"), "variations": (0,), "runs": 1}
 TINY |= {"budget": 2, "progress": False}
-ARTEFACTS = ("summary.json", "table1.md", "table2.md", "episodes.csv", "summary.csv")
+ARTEFACTS = ("summary.json", "table1.md", "table2.md", "diagnostics.md", "episodes.csv")
+ARTEFACTS += ("summary.csv",)
 ARTEFACTS += ("effort_success.png", "reward_box.png", "episodes.jsonl")
 
 
