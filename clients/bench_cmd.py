@@ -1,0 +1,192 @@
+"""`blind bench ...`: benchmarks. `blind bench trajopt` times TrajOpt and Guided TrajOpt on the
+observed maps of a task's variations and calibrates the worlds (how often the planner, blind to
+unsensed faces and hazards, is truly safe; how often it succeeds when it sees everything)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+#: methods of `blind bench trajopt`, in the order they are printed
+METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
+#: guidance targets taken from a collision-free trajectory (5-10 in the issue)
+N_TARGETS: int = 7
+
+
+def world_grid(scene: Any, resolution: float = 0.025) -> Any:
+    """Every solid and hazard of a scene voxelised (voxels whose centre lies within half a voxel
+    of it are occupied): the map of a planner that sees the full world."""
+    from blind_engine.kinematics import distance_outside
+    from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
+    from sim_scenes.ground_truth import coal_geometry
+    from sim_scenes.observation import WORKSPACE_BOUNDS
+
+    low = np.floor(np.asarray(WORKSPACE_BOUNDS[0]) / resolution) * resolution
+    high = np.ceil(np.asarray(WORKSPACE_BOUNDS[1]) / resolution) * resolution
+    shape = np.rint((high - low) / resolution).astype(int)
+    centres = low + (np.indices(shape).reshape(3, -1).T + 0.5) * resolution
+    occupied = np.zeros(len(centres), dtype=bool)
+    shapes = [(s.shape, s.size, s.pose) for s in scene.solids]
+    shapes += [("box", h.size, h.pose) for h in scene.hazards]
+    for kind, size, pose in shapes:
+        local = (centres - pose[:3, 3]) @ pose[:3, :3]
+        occupied |= distance_outside(coal_geometry(kind, size), local) <= 0.5 * resolution
+    states = np.where(occupied, OCCUPIED, FREE).astype(np.uint8).reshape(shape)
+    return OccupancyGrid(low, resolution, states)
+
+
+def _targets(planner: Any, trajectory: np.ndarray) -> list[Any]:
+    """N_TARGETS gripper poses evenly spaced along a trajectory; the middle one with rotation."""
+    from blind_engine.guided_trajopt import PoseTarget
+
+    n = len(trajectory) - 1
+    steps = np.linspace(0, n, N_TARGETS + 2).round().astype(int)[1:-1]
+    targets = []
+    for i, step in enumerate(steps):
+        position, rotation, _ = planner.kinematics.ee_pose(trajectory[step])
+        keep = rotation if i == len(steps) // 2 else None
+        targets.append(PoseTarget(int(step), position, keep))
+    return targets
+
+
+def _record(result: Any, safe: bool) -> dict[str, Any]:
+    p = result.profile
+    return {
+        "success": bool(result.success),
+        "safe": bool(safe),
+        "ms": 1e3 * result.solve_time,
+        "iterations": result.iterations,
+        "qp_ms": 1e3 * p.qp,
+        "fk_ms": 1e3 * p.fk,
+        "distance_ms": 1e3 * p.distance,
+        "other_ms": 1e3 * p.other,
+        "targets_met": list(result.targets_met),
+        "status": result.status,
+    }
+
+
+def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, Any]]:
+    """One variation: every method's solve, timed, and judged by the exact checker."""
+    from blind_engine.distance_field import DistanceField
+    from blind_engine.guided_trajopt import GuidedTrajOpt
+    from blind_engine.trajopt import TrajOpt, random_initial_trajectory
+    from sim_scenes.ground_truth import GroundTruth
+    from sim_scenes.robot import planning_spec
+    from sim_scenes.scene import make_scene
+    from sim_scenes.sensing import observe
+
+    scene = make_scene(task, variation)
+    robot = planning_spec(head=scene.head)
+    truth = GroundTruth(scene)
+    field = DistanceField(observe(scene).to_grid())
+    seen = TrajOpt(robot, field)
+    guided = GuidedTrajOpt(robot, field, seen.cfg)
+    full = TrajOpt(robot, DistanceField(world_grid(scene)), seen.cfg)
+
+    def safe(trajectory: np.ndarray) -> bool:
+        return not any(truth.check_trajectory(trajectory))
+
+    start, goal = scene.start_q, scene.goal_q
+    out = {}
+    plain = seen.solve(start, goal)
+    out["trajopt"] = _record(plain, safe(plain.trajectory))
+    rng = np.random.default_rng([seed, variation])
+    init = random_initial_trajectory(start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng)
+    randomised = seen.solve(start, goal, init)
+    out["trajopt_random"] = _record(randomised, safe(randomised.trajectory))
+    world = full.solve(start, goal)
+    world_safe = world.success and safe(world.trajectory)
+    out["trajopt_full_world"] = _record(world, world_safe)
+    source = world.trajectory if world_safe else plain.trajectory
+    result = guided.solve(start, goal, _targets(guided, source))
+    out["guided_trajopt"] = _record(result, safe(result.trajectory))
+    return out
+
+
+def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rates, median and p90 solve times, iterations and the profile of a method's solves."""
+    ms = np.array([r["ms"] for r in records])
+    qp = np.array([r["qp_ms"] for r in records])
+    iterations = np.array([r["iterations"] for r in records])
+    total = ms.sum()
+    met = [m for r in records for m in r["targets_met"]]
+    return {
+        "solves": len(records),
+        "success_rate": float(np.mean([r["success"] for r in records])),
+        "truly_safe_rate": float(np.mean([r["safe"] for r in records])),
+        "median_ms": float(np.median(ms)),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "median_iterations": float(np.median(iterations)),
+        "median_qp_ms_per_iteration": float(np.median(qp / np.maximum(iterations, 1))),
+        "qp_share": float(qp.sum() / total),
+        "profile_share": {
+            part: float(sum(r[f"{part}_ms"] for r in records) / total)
+            for part in ("fk", "distance", "qp", "other")
+        },
+        "targets_met_rate": float(np.mean(met)) if met else None,
+        "statuses": sorted({r["status"] for r in records}),
+    }
+
+
+def bench_trajopt(args: argparse.Namespace) -> int:
+    """Run the TrajOpt benchmark over the chosen tasks and variations; print or emit JSON."""
+    tasks = [args.task] if args.task else ["box", "stove"]
+    report: dict[str, dict[str, Any]] = {}
+    for task in tasks:
+        runs = []
+        for variation in range(args.variations):
+            runs.append(run_variation(task, variation, args.seed))
+            if not args.json:
+                line = "  ".join(
+                    f"{m}: {runs[-1][m]['ms']:.0f} ms {'safe' if runs[-1][m]['safe'] else 'HIT'}"
+                    for m in METHODS
+                )
+                print(f"{task} variation {variation}: {line}", file=sys.stderr)
+        report[task] = {m: summarise([r[m] for r in runs]) for m in METHODS}
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(format_report(report))
+    return 0
+
+
+def format_report(report: dict[str, dict[str, Any]]) -> str:
+    """The benchmark as a text table per task."""
+    lines = []
+    head = (
+        f"{'method':<20}{'solves':>7}{'success':>9}{'safe':>7}{'median':>9}{'p90':>9}"
+        f"{'iters':>7}{'qp/it':>8}{'qp%':>6}{'fk%':>6}{'dist%':>7}{'other%':>8}{'met':>6}"
+    )
+    for task, methods in report.items():
+        lines += [f"== {task}", head]
+        for name, s in methods.items():
+            share = s["profile_share"]
+            met = "" if s["targets_met_rate"] is None else f"{s['targets_met_rate']:.2f}"
+            lines.append(
+                f"{name:<20}{s['solves']:>7}{s['success_rate']:>9.2f}{s['truly_safe_rate']:>7.2f}"
+                f"{s['median_ms']:>7.0f}ms{s['p90_ms']:>7.0f}ms{s['median_iterations']:>7.0f}"
+                f"{s['median_qp_ms_per_iteration']:>6.1f}ms{100 * share['qp']:>6.0f}"
+                f"{100 * share['fk']:>6.0f}{100 * share['distance']:>7.0f}"
+                f"{100 * share['other']:>8.0f}{met:>6}"
+            )
+        lines.append(
+            "calibration: trajopt_random 'safe' is the TRAJOPT baseline's true safety (paper: "
+            "0.46 box / 0.22 stove); trajopt_full_world 'safe' should be >= 0.95"
+        )
+    return "\n".join(lines)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `bench` command group and its `trajopt` benchmark."""
+    parser = subparsers.add_parser("bench", help="benchmarks of the planner's parts")
+    commands = parser.add_subparsers(dest="bench_command", required=True, metavar="BENCHMARK")
+    trajopt = commands.add_parser("trajopt", help="TrajOpt and Guided TrajOpt on observed maps")
+    trajopt.add_argument("--task", choices=("box", "stove"), default=None, help="default: both")
+    trajopt.add_argument("--variations", type=int, default=20, help="variations 0..N-1")
+    trajopt.add_argument("--seed", type=int, default=0, help="seed of the random initialisations")
+    trajopt.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    trajopt.set_defaults(func=bench_trajopt)
