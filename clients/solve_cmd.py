@@ -34,6 +34,7 @@ from services.zenoh_config import (
     Keys,
     RemoteError,
     add_zenoh_args,
+    alive,
     cfg_from_args,
     open_session,
     query,
@@ -58,19 +59,7 @@ class SessionLog:
 
 def find_planner(session: zenoh.Session, keys: Keys, timeout: float) -> str:
     """The id of a live planner (the first liveliness token), waiting up to timeout seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        prefix = keys.alive("planner", "")
-        names = sorted(
-            str(r.ok.key_expr)[len(prefix) :]
-            for r in session.liveliness().get(keys.alive("planner", "*"), timeout=2.0)
-            if r.ok is not None
-        )
-        if names:
-            return names[0]
-        if time.monotonic() > deadline:
-            raise RemoteError(f"no planner alive under {keys.alive('planner', '*')} in {timeout} s")
-        time.sleep(0.3)
+    return alive(session, keys, "planner", "*", timeout)[0]
 
 
 def solve_remote(
@@ -83,7 +72,18 @@ def solve_remote(
 ) -> SessionLog:
     """Start a session on planner and follow it to its result (RemoteError after timeout s)."""
     reply = query(session, keys.solve(planner), SolveReply, request, timeout=10.0)
-    record = SessionLog(reply.session)
+    return follow(session, keys, reply.session, timeout, on_event)
+
+
+def follow(
+    session: zenoh.Session,
+    keys: Keys,
+    sid: str,
+    timeout: float,
+    on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
+) -> SessionLog:
+    """Follow session sid to its result, recording what is put from now on."""
+    record = SessionLog(sid)
     events: queue.Queue[CandidateMsg | CritiqueMsg | ResultMsg] = queue.Queue()
     kinds = {"candidate": CandidateMsg, "critique": CritiqueMsg, "result": ResultMsg}
 
@@ -94,16 +94,16 @@ def solve_remote(
         except (MessageError, KeyError) as err:
             log.warning("dropped a put on %s: %s", sample.key_expr, err)
 
-    subscriber = session.declare_subscriber(keys.session(reply.session, "*"), on_sample)
+    subscriber = session.declare_subscriber(keys.session(sid, "*"), on_sample)
     try:
         deadline = time.monotonic() + timeout
         seen: set[tuple[str, int]] = set()
         next_poll = 0.0
         while record.result is None:
             if time.monotonic() > deadline:
-                raise RemoteError(f"session {reply.session} did not end within {timeout} s")
+                raise RemoteError(f"session {sid} did not end within {timeout} s")
             if time.monotonic() >= next_poll:  # a result put before we subscribed is not lost
-                status = query(session, keys.session(reply.session, "status"), StatusMsg)
+                status = query(session, keys.session(sid, "status"), StatusMsg)
                 record.result = status.result
                 next_poll = time.monotonic() + 5.0
             try:
@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     with open_session(cfg) as session:
         token = session.liveliness().declare_token(keys.alive("solve", args.id))
         try:
-            planner = args.planner or find_planner(session, keys, args.wait)
+            planner = alive(session, keys, "planner", args.planner or "*", args.wait)[0]
             print(
                 f"planner {planner}: {args.method} on {args.world}, critic {args.critic}",
                 flush=True,

@@ -14,6 +14,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -177,6 +178,21 @@ def stop_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return stop
+
+
+def alive(session: zenoh.Session, keys: Keys, role: str, ident: str, timeout: float) -> list[str]:
+    """Ids of the live processes of a role matching ident (`*` for any), sorted; waits up to
+    timeout s for one, since a process's declarations reach a new peer only after it connects."""
+    prefix = keys.alive(role, "")
+    deadline = time.monotonic() + timeout
+    while True:
+        replies = session.liveliness().get(keys.alive(role, ident), timeout=2.0)
+        names = sorted({str(r.ok.key_expr)[len(prefix) :] for r in replies if r.ok is not None})
+        if names:
+            return names
+        if time.monotonic() > deadline:
+            raise RemoteError(f"no {keys.alive(role, ident)} alive after {timeout} s")
+        time.sleep(0.2)
 
 
 def die_with_parent() -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -12,8 +12,22 @@ import pytest
 from clients.demo import spawn, stop
 
 
+def _running_with(text: str) -> list[int]:
+    """Pids of the processes whose command line contains text (read from /proc)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if text in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
 class Processes:
-    """Children of one test, each logging to its own file under tmp_path."""
+    """Children of one test (or test module), each logging to its own file in a folder."""
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
@@ -21,9 +35,8 @@ class Processes:
 
     def start(self, name: str, args: list[str]) -> subprocess.Popen:
         """Start `blind ARGS` as `name` (a name may be reused once its process has stopped)."""
-        log = open(self.folder / f"{name}.log", "ab")  # noqa: SIM115 (the child holds it)
-        self.children[name] = spawn(args, log)
-        log.close()
+        with open(self.folder / f"{name}.log", "ab") as log:
+            self.children[name] = spawn(args, log)
         return self.children[name]
 
     def log(self, name: str) -> str:
@@ -42,13 +55,33 @@ class Processes:
         """SIGTERM one child and wait for it; its exit code."""
         return stop([self.children[name]])[0]
 
+    def stop_all(self) -> list[int | None]:
+        """SIGTERM every child and wait for them all; their exit codes."""
+        return stop(list(self.children.values()))
 
-@pytest.fixture
-def processes(tmp_path: Path) -> Iterator[Processes]:
-    """Processes stopped at the end of the test, whatever happened; none may be left running."""
-    procs = Processes(tmp_path)
+
+def _stopped(folder: Path) -> Iterator[Processes]:
+    procs = Processes(folder)
     try:
         yield procs
     finally:
-        codes = stop(list(procs.children.values()))
-        assert all(c.poll() is not None for c in procs.children.values()), codes
+        procs.stop_all()
+        assert all(c.poll() is not None for c in procs.children.values())
+
+
+@pytest.fixture
+def processes(tmp_path: Path) -> Iterator[Processes]:
+    """Processes stopped at the end of the test, whatever happened."""
+    yield from _stopped(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def module_processes(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Processes]:
+    """Processes shared by the tests of one module, stopped at its end."""
+    yield from _stopped(tmp_path_factory.mktemp("processes"))
+
+
+@pytest.fixture(scope="session")
+def running_with() -> Callable[[str], list[int]]:
+    """The function giving the pids of processes whose command line holds a text."""
+    return _running_with
