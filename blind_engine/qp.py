@@ -65,6 +65,19 @@ class TrajectoryQP:
         dof = len(start)
         self.start, self.goal, self.n_steps, self.dof = start, goal, n_steps, dof
         nvar = n_steps - 1
+        none = np.zeros(0)
+        groups = [
+            *groups,
+            PenaltyRows(
+                none.reshape(0, 2).astype(int),
+                none.reshape(0, 2, dof),
+                none,
+                none,
+                none.astype(int),
+                none,
+                none,
+            ),
+        ]
         waypoint = np.concatenate([g.waypoint for g in groups])
         coef = np.concatenate([g.coef for g in groups])
         lower = np.concatenate([g.lower for g in groups]).astype(float)

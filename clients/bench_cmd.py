@@ -15,6 +15,8 @@ import numpy as np
 METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
 #: guidance targets taken from a collision-free trajectory (5-10 in the issue)
 N_TARGETS: int = 7
+#: initialisations tried by TrajOpt on the full world before a variation counts as infeasible
+FULL_WORLD_ATTEMPTS: int = 5
 
 
 def world_grid(scene: Any, resolution: float = 0.025) -> Any:
@@ -98,9 +100,19 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     init = random_initial_trajectory(start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng)
     randomised = seen.solve(start, goal, init)
     out["trajopt_random"] = _record(randomised, safe(randomised.trajectory))
-    world = full.solve(start, goal)
-    world_safe = world.success and safe(world.trajectory)
-    out["trajopt_full_world"] = _record(world, world_safe)
+    # the world is feasible if TrajOpt that sees all of it finds a safe motion from one of a few
+    # initialisations (straight line first); time and iterations are those of the last attempt
+    for attempt in range(FULL_WORLD_ATTEMPTS):
+        init = None
+        if attempt:
+            init = random_initial_trajectory(
+                start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
+            )
+        world = full.solve(start, goal, init)
+        world_safe = world.success and safe(world.trajectory)
+        if world_safe:
+            break
+    out["trajopt_full_world"] = _record(world, world_safe) | {"attempts": attempt + 1}
     source = world.trajectory if world_safe else plain.trajectory
     result = guided.solve(start, goal, _targets(guided, source))
     out["guided_trajopt"] = _record(result, safe(result.trajectory))
@@ -128,6 +140,7 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
             for part in ("fk", "distance", "qp", "other")
         },
         "targets_met_rate": float(np.mean(met)) if met else None,
+        "median_attempts": float(np.median([r.get("attempts", 1) for r in records])),
         "statuses": sorted({r["status"] for r in records}),
     }
 
