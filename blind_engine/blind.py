@@ -8,7 +8,7 @@ Cartesian planner) and the reward learner (BIRL, constant penalties, random weig
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -54,12 +54,7 @@ class BlindCfg:
     def experience_for(self, task: str) -> ExperienceCfg:
         """The G_exp settings of a task, with its M."""
         m = dict(self.trajectories).get(task, self.experience.n_trajectories)
-        return ExperienceCfg(
-            n_trajectories=m,
-            waypoints=self.experience.waypoints,
-            perturbation=self.experience.perturbation,
-            attempts_per_trajectory=self.experience.attempts_per_trajectory,
-        )
+        return replace(self.experience, n_trajectories=m)
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,9 +15,9 @@ import numpy as np
 
 from blind_engine.features import FeatureMap, linear_reward
 
-#: planner used to fill G_exp: (start (8,), goal (8,), rng) -> trajectory (T+1, 8), or None if
-#: it failed on the observed map
-TrajectoryPlanner = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray | None]
+#: solves problem j of G_exp (j = 0: the task's own; the planner makes up problems near it for
+#: j >= 1) with the generator given -> trajectory (T+1, 8), or None if it failed on the map
+TrajectoryPlanner = Callable[[int, np.random.Generator], np.ndarray | None]
 #: forward kinematics of the end effector: configs (n, 8) -> positions (n, 3), rotations (n, 3, 3)
 EePoses = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -145,8 +145,6 @@ class ExperienceCfg:
     n_trajectories: int = 7
     #: interior waypoints kept per trajectory, at times k / (K + 1), k = 1..K
     waypoints: int = 8
-    #: std of the joint perturbation of start_j and goal_j for j >= 1, rad (torso: a tenth, m)
-    perturbation: float = 0.05
     #: planning attempts allowed per trajectory before giving up on filling all M
     attempts_per_trajectory: int = 3
 
@@ -221,41 +219,24 @@ def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.n
 
 
 def build_experience_graph(
-    start: np.ndarray,
-    goal: np.ndarray,
-    plan: TrajectoryPlanner,
-    ee_poses: EePoses,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    cfg: ExperienceCfg,
-    rng: np.random.Generator,
+    plan: TrajectoryPlanner, ee_poses: EePoses, cfg: ExperienceCfg, rng: np.random.Generator
 ) -> ExperienceGraph:
-    """CreateGexp (Algorithm 1, line 2): M problems near (start, goal) solved by `plan`.
+    """CreateGexp (Algorithm 1, line 2): M trajectories of problems near the task's, by `plan`.
 
-    Problem j = 0 is the task's own; j >= 1 perturbs start and goal by Gaussian joint noise
-    (cfg.perturbation, a tenth of it on the prismatic torso), clipped to the limits. `plan` gets
-    its own child generator per attempt, so each solve starts from a different initialisation.
-    Failed solves are retried with new problems; raises RuntimeError if none succeeds.
+    Attempt j gets its own child generator; a failed attempt is replaced by the next j, up to
+    M * attempts_per_trajectory attempts; RuntimeError if none succeeds. Each trajectory is
+    cut into cfg.waypoints interior waypoints (its start and goal are the task model's).
     """
-    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-    scale = np.full(len(start), cfg.perturbation)
-    scale[0] *= 0.1
     found: list[np.ndarray] = []
-    for attempt in range(cfg.n_trajectories * cfg.attempts_per_trajectory):
+    attempts = cfg.n_trajectories * cfg.attempts_per_trajectory
+    for j in range(attempts):
         if len(found) == cfg.n_trajectories:
             break
-        s, g = start, goal
-        if attempt > 0:
-            s = np.clip(start + rng.normal(0.0, scale), lower, upper)
-            g = np.clip(goal + rng.normal(0.0, scale), lower, upper)
-        trajectory = plan(s, g, np.random.default_rng(rng.integers(2**63)))
+        trajectory = plan(j, np.random.default_rng(rng.integers(2**63)))
         if trajectory is not None:
             found.append(np.asarray(trajectory, dtype=float))
     if not found:
-        attempts = cfg.n_trajectories * cfg.attempts_per_trajectory
-        raise RuntimeError(
-            f"no trajectory of G_exp found in {attempts} attempts: {start} -> {goal}"
-        )
+        raise RuntimeError(f"no trajectory of G_exp was found in {attempts} attempts")
     times, configs, ids = [], [], []
     for j, trajectory in enumerate(found):
         t, q = discretise(trajectory, cfg.waypoints)

@@ -16,11 +16,14 @@ from blind_engine.experience_graph import (
 from blind_engine.features import make_features
 from blind_engine.occupancy import OccupancyGrid
 
-LOWER, UPPER = -np.ones(8), np.ones(8)
+START, GOAL = np.full(8, -0.5), np.full(8, 0.5)
 
 
-def via_point_planner(start: np.ndarray, goal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A real, simple planner: straight lines in joint space through a random via point."""
+def via_point_planner(j: int, rng: np.random.Generator) -> np.ndarray:
+    """A real, simple planner: straight lines in joint space through a random via point, from a
+    start and to a goal perturbed for j >= 1."""
+    start = START + (rng.normal(0.0, 0.05, 8) if j else 0.0)
+    goal = GOAL + (rng.normal(0.0, 0.05, 8) if j else 0.0)
     via = 0.5 * (start + goal) + rng.normal(0.0, 0.3, size=start.shape)
     s = np.linspace(0.0, 1.0, 21)[:, None]
     first, second = start + 2 * s[:11] * (via - start), via + (2 * s[11:] - 1) * (goal - via)
@@ -34,11 +37,8 @@ def toy_ee(qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def make_graph(seed: int = 0, cfg: ExperienceCfg | None = None) -> ExperienceGraph:
-    start, goal = np.full(8, -0.5), np.full(8, 0.5)
     cfg = cfg or ExperienceCfg(n_trajectories=5, waypoints=6)
-    return build_experience_graph(
-        start, goal, via_point_planner, toy_ee, LOWER, UPPER, cfg, np.random.default_rng(seed)
-    )
+    return build_experience_graph(via_point_planner, toy_ee, cfg, np.random.default_rng(seed))
 
 
 def free_grid() -> OccupancyGrid:
@@ -88,22 +88,21 @@ def test_edges_follow_the_strictly_later_rule_and_form_a_dag() -> None:
 def test_failed_plans_are_retried_and_all_failures_raise() -> None:
     calls = []
 
-    def flaky(start: np.ndarray, goal: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
-        calls.append(1)
-        return None if len(calls) % 2 else via_point_planner(start, goal, rng)
+    def flaky(j: int, rng: np.random.Generator) -> np.ndarray | None:
+        calls.append(j)
+        return None if len(calls) % 2 else via_point_planner(j, rng)
 
     cfg = ExperienceCfg(n_trajectories=3, waypoints=4)
     rng = np.random.default_rng(1)
-    graph = build_experience_graph(
-        np.zeros(8), np.ones(8) * 0.5, flaky, toy_ee, LOWER, UPPER, cfg, rng
-    )
+    graph = build_experience_graph(flaky, toy_ee, cfg, rng)
     assert len(graph.trajectories) == 3 and len(graph.configs) == 12
+    assert calls == list(range(6))
 
-    def never(start: np.ndarray, goal: np.ndarray, rng: np.random.Generator) -> None:
+    def never(j: int, rng: np.random.Generator) -> None:
         return None
 
     with pytest.raises(RuntimeError, match="no trajectory"):
-        build_experience_graph(np.zeros(8), np.ones(8), never, toy_ee, LOWER, UPPER, cfg, rng)
+        build_experience_graph(never, toy_ee, cfg, rng)
 
 
 def test_trajectories_differ_and_first_solves_the_task_itself() -> None:
