@@ -73,8 +73,9 @@ class CriticLoop:
         self.session = session
         self.keys = keys
         self.critic_id = critic_id
-        self.inbox: queue.Queue[CandidateMsg | ResultMsg] = queue.Queue()
-        self.answered: dict[tuple[str, int], bytes] = {}
+        self.inbox: queue.Queue[tuple[float, CandidateMsg | ResultMsg]] = queue.Queue()
+        #: critique sent per (session, iteration), and when
+        self.answered: dict[tuple[str, int], tuple[float, bytes]] = {}
         self._subs = [
             session.declare_subscriber(keys.session(sessions, "candidate"), self._on_candidate),
             session.declare_subscriber(keys.session(sessions, "result"), self._on_result),
@@ -82,13 +83,13 @@ class CriticLoop:
 
     def _on_candidate(self, sample: zenoh.Sample) -> None:
         try:
-            self.inbox.put(decode(CandidateMsg, sample.payload.to_bytes()))
+            self.inbox.put((time.monotonic(), decode(CandidateMsg, sample.payload.to_bytes())))
         except MessageError as err:
             log.warning("dropped a put on %s: %s", sample.key_expr, err)
 
     def _on_result(self, sample: zenoh.Sample) -> None:
         try:
-            self.inbox.put(decode(ResultMsg, sample.payload.to_bytes()))
+            self.inbox.put((time.monotonic(), decode(ResultMsg, sample.payload.to_bytes())))
         except MessageError as err:
             log.warning("dropped a put on %s: %s", sample.key_expr, err)
 
@@ -96,7 +97,7 @@ class CriticLoop:
         """Review candidates until stop is set (or, with until_result, the first result)."""
         while not stop.is_set():
             try:
-                item = self.inbox.get(timeout=0.2)
+                received, item = self.inbox.get(timeout=0.2)
             except queue.Empty:
                 continue
             if isinstance(item, ResultMsg):
@@ -110,10 +111,13 @@ class CriticLoop:
                 if verdict is None:
                     continue
                 labels = getattr(verdict, "labels", ())
-                self.answered[key] = encode(
-                    CritiqueMsg(item.session, self.critic_id, item.iteration, not labels, labels)
+                critique = CritiqueMsg(
+                    item.session, self.critic_id, item.iteration, not labels, labels
                 )
-            self.session.put(self.keys.session(item.session, "critique"), self.answered[key])
+                self.answered[key] = (time.monotonic(), encode(critique))
+            elif received < self.answered[key][0]:
+                continue  # put again while we were reviewing it: answered already
+            self.session.put(self.keys.session(item.session, "critique"), self.answered[key][1])
         return 0
 
     def close(self) -> None:

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             children.append(spawn(argv, log))
         print(
             f"started world, planner and oracle (pids {[c.pid for c in children]}), "
-            f"peers on {hub}, logs in {out / 'logs'}",
+            f"peers on {hub}, key prefix {prefix}, logs in {out / 'logs'}",
             flush=True,
         )
         keys = Keys(prefix)

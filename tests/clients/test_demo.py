@@ -1,0 +1,58 @@
+"""`blind demo --json`: three service processes solve the nominal Box, report, and all stop."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def leftovers(text: str) -> list[str]:
+    """Command lines of running processes that contain text."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if entry.name.isdigit() and text in cmdline:
+            found.append(cmdline)
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_demo_solves_box_and_stops_everything(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [sys.executable, "-m", "clients.cli", "demo", "--json", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=380,
+        check=False,
+    )
+    lines = done.stdout.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert {"status", "accepted", "teaching_effort", "path_length", "session"} <= set(summary)
+    assert "teaching effort:" in done.stdout and "picture:" in done.stdout, done.stdout
+    assert Path(summary["picture"]).stat().st_size > 10_000
+    record = json.loads(Path(summary["record"]).read_text())
+    assert record["result"]["session"] == summary["session"]
+    prefix = done.stdout.split("key prefix ", 1)[1].split(",", 1)[0]
+    assert leftovers(prefix) == [], "a service of the demo is still running"
+    assert "services exited with" not in done.stdout, done.stdout
+    assert summary["accepted"], f"Box nominal not solved: {summary['status']}"
+    assert done.returncode == 0 and 1 <= summary["teaching_effort"] <= 20
+
+    from sim_scenes.ground_truth import GroundTruth
+    from sim_scenes.scene import make_scene
+
+    truth = GroundTruth(make_scene("box", 0))
+    trajectory = np.array(record["trajectory"])
+    for a, b in itertools.pairwise(trajectory):
+        assert truth.check_motion(a, b) == []
