@@ -91,6 +91,10 @@ def grid_task_model(
     positions = np.vstack([centres, p_start, p_goal])
     # cells that cannot reach the goal (isolated pockets of free space) are dropped
     live = np.append(np.isfinite(dist), [True, True])
+    if not live[near_start].any():
+        raise ValueError(
+            f"the goal {p_goal} cannot be reached from the start {p_start} on the grid"
+        )
     ok = live[src] & live[dst]
     src, dst = src[ok], dst[ok]
     renumber = np.cumsum(live) - 1

@@ -14,9 +14,9 @@ from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
 
 
 def wall_world() -> OccupancyGrid:
-    """2 m cube of 0.05 m voxels, free but for a wall at x = 1.0 m, y < 1.2 m."""
+    """2 m cube of 0.05 m voxels, free but for a wall at x = 1.0 m, y < 1.0 m."""
     states = np.full((40, 40, 40), FREE, dtype=np.uint8)
-    states[19:21, :24, :] = OCCUPIED
+    states[19:21, :20, :] = OCCUPIED
     return OccupancyGrid(np.zeros(3), 0.05, states)
 
 
@@ -54,7 +54,7 @@ def test_grid_model_is_a_goal_descending_dag_around_the_wall() -> None:
     reward = model.reward(np.zeros(model.features.shape[1]))
     path = bellman_ford_path(model, reward)
     route = model.positions[list(path)]
-    assert route[:, 1].max() > 1.2  # the shortest way goes round the wall's end
+    assert route[:, 1].max() > 1.0  # the shortest way goes round the wall's end
     _, V = QSolver(model).solve(reward)
     assert reward[model.edge_ids(path)].sum() == pytest.approx(V[model.start])
 
