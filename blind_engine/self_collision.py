@@ -67,8 +67,9 @@ class SelfCollision:
             groups.setdefault((joint, frozenset(links)), []).append(arm)
         self._fields = []
         for (joint, links), arms in groups.items():
-            spheres = np.flatnonzero(np.isin(s.link, arms))
-            self._fields.append((joint, _body_field(kinematics, joint, links), spheres))
+            arms = np.array(sorted(arms))
+            spheres = np.flatnonzero(np.isin(s.link, arms))  # grouped by link, in link order
+            self._fields.append((joint, _body_field(kinematics, joint, links), spheres, arms))
         self.n_keys = len(self._pairs) + sum(len(f[2]) for f in self._fields)
 
     def contacts(self, batch: KinematicsBatch, near: float) -> SelfContacts:
@@ -102,25 +103,33 @@ class SelfCollision:
             )
         ]
         offset = len(self._pairs)
-        for joint, field, spheres in self._fields:
+        for joint, field, spheres, arms in self._fields:
             rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
-            world = batch.centres[:, spheres]
-            local = np.einsum("mba,msb->msa", rot, world - pos[:, None])
+            # links whose bounding sphere is far from the body are skipped whole
+            hub = np.einsum("mba,mlb->mla", rot, batch.link_centres[:, arms] - pos[:, None])
+            gap = field.query(hub, near + s.link_radius[arms].max())[0] - s.link_radius[arms]
+            lm, la = np.nonzero(gap < near)
+            first = np.searchsorted(s.link[spheres], arms[la])
+            counts = np.bincount(s.link[spheres], minlength=len(s.links))[arms[la]]
+            mm = np.repeat(lm, counts)
+            kk = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
+            world = batch.centres[mm, spheres[kk]]
+            local = np.einsum("kba,kb->ka", rot[mm], world - pos[mm])
             value, grad = field.query(local, near + s.radius[spheres].max())
-            value = value - s.radius[spheres]
-            mm, kk = np.nonzero(value < near)
-            normal = np.einsum("mab,mb->ma", rot[mm], grad[mm, kk])
-            point = world[mm, kk]
+            value = value - s.radius[spheres[kk]]
+            close = value < near
+            mm, kk, value, world = mm[close], kk[close], value[close], world[close]
+            normal = np.einsum("kab,kb->ka", rot[mm], grad[close])
             n = len(mm)
             parts.append(
                 (
                     mm,
                     offset + kk,
-                    value[mm, kk],
+                    value,
                     normal,
-                    point,
+                    world,
                     kin.support[spheres[kk]],
-                    point,
+                    world,
                     np.broadcast_to(kin.joint_support[joint], (n, kin.robot.model.nv)),
                 )
             )
