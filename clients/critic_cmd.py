@@ -157,17 +157,17 @@ def run_oracle(args: argparse.Namespace) -> int:
         def review(msg: CandidateMsg) -> Accept | Critique | None:
             if msg.world != args.world or msg.critic != args.id:
                 return None
+            started = time.perf_counter()
             verdict = oracle.review(to_candidate(msg))
-            bad = [k + 1 for k, good in enumerate(getattr(verdict, "labels", ())) if not good]
+            labels = getattr(verdict, "labels", None)
+            bad = [k + 1 for k, good in enumerate(labels or ()) if not good]
+            said = "accept" if labels is None else f"bad segments {bad}" if bad else "goal missed"
             log.info(
-                "session %s iteration %d: %s",
+                "session %s iteration %d: %s (reviewed in %.1f ms)",
                 msg.session,
                 msg.iteration,
-                f"bad segments {bad}"
-                if bad
-                else "accept"
-                if not hasattr(verdict, "labels")
-                else "all segments good, goal not reached",
+                said,
+                1000 * (time.perf_counter() - started),
             )
             return verdict
 

@@ -1,0 +1,66 @@
+"""Command-line options and deploy/ files become the zenoh configuration the protocol expects."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import pytest
+
+from services.zenoh_config import (
+    ANY_LOOPBACK,
+    DEFAULT_ENDPOINT,
+    Keys,
+    RemoteError,
+    ZenohCfg,
+    add_zenoh_args,
+    alive,
+    build_config,
+    cfg_from_args,
+    open_session,
+)
+
+DEPLOY = Path(__file__).parents[2] / "deploy" / "zenoh"
+
+
+def parse(argv: list[str], **defaults: tuple[str, ...]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_zenoh_args(parser, "planner", **defaults)
+    return parser.parse_args(argv)
+
+
+def test_defaults_are_loopback_peers_without_multicast() -> None:
+    cfg = cfg_from_args(parse([]))
+    assert cfg == ZenohCfg(mode="peer", listen=(ANY_LOOPBACK,), connect=(DEFAULT_ENDPOINT,))
+    conf = build_config(cfg)
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("listen/endpoints")) == [ANY_LOOPBACK]
+    world = cfg_from_args(parse([], listen=(DEFAULT_ENDPOINT,), connect=()))
+    assert world.listen == (DEFAULT_ENDPOINT,) and world.connect == ()
+
+
+def test_client_mode_does_not_listen_and_options_override_a_file() -> None:
+    client = cfg_from_args(parse(["--mode", "client", "--connect", "tcp/10.0.0.1:7447"]))
+    assert client.listen == () and client.connect == ("tcp/10.0.0.1:7447",)
+    filed = cfg_from_args(
+        parse(["--zenoh-config", str(DEPLOY / "client.json5"), "--connect", "tcp/10.0.0.2:7447"])
+    )
+    conf = build_config(filed)
+    assert json.loads(conf.get_json("mode")) == "client"
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/10.0.0.2:7447"]
+    for name in ("peer-loopback", "router", "client"):
+        build_config(ZenohCfg(config_file=str(DEPLOY / f"{name}.json5"), mode=None))
+
+
+def test_bad_ids_and_prefixes_are_refused() -> None:
+    with pytest.raises(ValueError, match="--id must match"):
+        cfg_from_args(parse(["--id", "a/b"]))
+    with pytest.raises(ValueError, match="prefix must be chunks"):
+        ZenohCfg(prefix="blind/*")
+
+
+def test_alive_reports_missing_processes() -> None:
+    cfg = ZenohCfg(listen=(), connect=(), prefix="lonely")
+    with open_session(cfg) as session, pytest.raises(RemoteError, match="no lonely/alive/planner"):
+        alive(session, Keys("lonely"), "planner", "*", timeout=0.1)
