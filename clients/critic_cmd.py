@@ -146,10 +146,16 @@ def run_oracle(args: argparse.Namespace) -> int:
     keys = Keys(cfg.prefix)
     stop = stop_on_signals()
     with open_session(cfg) as session:
-        problem = wait_query(
-            session, keys.world(args.world, "problem"), ProblemMsg, stop, args.wait
-        )
-        truth = wait_query(session, keys.world(args.world, "truth"), Truth, stop, args.wait)
+        try:
+            problem = wait_query(
+                session, keys.world(args.world, "problem"), ProblemMsg, stop, args.wait
+            )
+            truth = wait_query(session, keys.world(args.world, "truth"), Truth, stop, args.wait)
+        except RemoteError as err:
+            if stop.is_set():
+                return 0
+            log.error("cannot review for world %s: %s", args.world, err)
+            return 2
         oracle = OracleCritic(
             GroundTruth(scene_from_messages(problem, truth)), problem.goal_q, args.goal_tolerance
         )

@@ -15,11 +15,15 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
-from services.zenoh_config import die_with_parent
+from services.zenoh_config import ANY_LOOPBACK, die_with_parent
+
+if TYPE_CHECKING:
+    from services.messages import ResultMsg
 
 
 def free_port() -> int:
@@ -73,9 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Start the three services, solve once through them, print the result, stop them."""
-    from clients.solve_cmd import describe, find_planner, solve_remote, write_record
-    from services.messages import SolveRequest
-    from services.zenoh_config import ANY_LOOPBACK, Keys, RemoteError, ZenohCfg, open_session
+    from clients.solve_cmd import error_summary
 
     out = Path(args.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
@@ -97,25 +99,76 @@ def run(args: argparse.Namespace) -> int:
             "--listen",
             hub,
         ],
-        "planner": ["planner", "--id", "planner", *common],
-        "oracle": ["critic", "oracle", "--id", "oracle", "--world", world, *common],
+        "planner": ["planner", "--id", "planner", "--world-timeout", "600", *common],
+        "oracle": [
+            "critic",
+            "oracle",
+            "--id",
+            "oracle",
+            "--world",
+            world,
+            "--wait",
+            "600",
+            *common,
+        ],
     }
-    children: list[subprocess.Popen] = []
-    logs = []
+    children: dict[str, subprocess.Popen] = {}
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
     started = time.monotonic()
     try:
         for name, argv in roles.items():
-            log = open(out / "logs" / f"{name}.log", "wb")  # noqa: SIM115 (closed below)
-            logs.append(log)
-            children.append(spawn(argv, log))
+            with open(out / "logs" / f"{name}.log", "wb") as log:
+                children[name] = spawn(argv, log)
         print(
-            f"started world, planner and oracle (pids {[c.pid for c in children]}), "
+            f"started world, planner and oracle (pids {[c.pid for c in children.values()]}), "
             f"peers on {hub}, key prefix {prefix}, logs in {out / 'logs'}",
             flush=True,
         )
-        keys = Keys(prefix)
-        with open_session(ZenohCfg(listen=(ANY_LOOPBACK,), connect=(hub,), prefix=prefix)) as zs:
+        outcome = _solve(args, hub, prefix, world, children, out)
+    except KeyboardInterrupt:
+        print("interrupted; stopping the services", flush=True)
+        return 130
+    finally:
+        codes = stop(list(children.values()))
+        signal.signal(signal.SIGTERM, previous)
+        if any(code not in (0, -signal.SIGTERM) for code in codes):
+            print(f"services exited with {codes}; see {out / 'logs'}", flush=True)
+    if isinstance(outcome, str):
+        print(f"demo failed: {outcome}; see the logs in {out / 'logs'}", flush=True)
+        if args.json:
+            print(json.dumps(error_summary(outcome)), flush=True)
+        return 2
+    result, paths = outcome
+    print(
+        f"teaching effort: {result.teaching_effort}\nsuccess: {result.success} "
+        f"({result.status})\npath length: {result.path_length:.2f} rad\n"
+        f"picture: {paths.get('picture', 'none')}\nrecord: {paths['record']}\n"
+        f"logs: {out / 'logs'}\nwall time: {time.monotonic() - started:.1f} s",
+        flush=True,
+    )
+    if args.json:
+        print(json.dumps({**result.summary(), **paths}), flush=True)
+    return 0 if result.success else 1
+
+
+def _solve(
+    args: argparse.Namespace,
+    hub: str,
+    prefix: str,
+    world: str,
+    children: dict[str, subprocess.Popen],
+    out: Path,
+) -> tuple[ResultMsg, dict[str, str]] | str:
+    """Solve through the services while watching them; the result and paths, or what failed."""
+    from clients.solve_cmd import describe, find_planner, solve_remote, write_record
+    from services.messages import SolveRequest
+    from services.zenoh_config import Keys, RemoteError, ZenohCfg, open_session
+
+    keys = Keys(prefix)
+    done: list[tuple[ResultMsg, dict[str, str]] | str] = []
+    with open_session(ZenohCfg(listen=(ANY_LOOPBACK,), connect=(hub,), prefix=prefix)) as zs:
+
+        def solve() -> None:
             try:
                 planner = find_planner(zs, keys, timeout=120.0)
                 request = SolveRequest(world, "oracle", args.method, 20, args.seed, "")
@@ -127,42 +180,25 @@ def run(args: argparse.Namespace) -> int:
                     args.timeout,
                     lambda e: print(describe(e), flush=True),
                 )
-                paths = write_record(zs, keys, record, out)
+                assert record.result is not None
+                done.append((record.result, write_record(zs, keys, record, out)))
             except RemoteError as err:
-                print(f"demo failed: {err}; see the logs in {out / 'logs'}", flush=True)
-                if args.json:
-                    print(
-                        json.dumps(
-                            {
-                                "status": f"error: {err}",
-                                "accepted": False,
-                                "success": False,
-                                "teaching_effort": 0,
-                                "path_length": 0.0,
-                                "session": "",
-                            }
-                        )
-                    )
-                return 2
-        result = record.result
-        assert result is not None
-        print(
-            f"teaching effort: {result.teaching_effort}\nsuccess: {result.success} "
-            f"({result.status})\npath length: {result.path_length:.2f} rad\n"
-            f"picture: {paths.get('picture', 'none')}\nrecord: {paths['record']}\n"
-            f"logs: {out / 'logs'}\nwall time: {time.monotonic() - started:.1f} s",
-            flush=True,
-        )
-    except KeyboardInterrupt:
-        print("interrupted; stopping the services", flush=True)
-        return 130
-    finally:
-        codes = stop(children)
-        for log in logs:
-            log.close()
-        signal.signal(signal.SIGTERM, previous)
-        if any(code not in (0, -signal.SIGTERM) for code in codes):
-            print(f"services exited with {codes}; see {out / 'logs'}", flush=True)
-    if args.json:
-        print(json.dumps({**result.summary(), **paths}), flush=True)
-    return 0 if result.success else 1
+                done.append(str(err))
+            except Exception as err:  # e.g. the session closed under it: reported, not raised
+                done.append(f"{type(err).__name__}: {err}")
+
+        worker = threading.Thread(target=solve, name="demo-solve", daemon=True)
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.5)
+            dead = {n: c.returncode for n, c in children.items() if c.poll() is not None}
+            if dead and worker.is_alive():
+                last = {n: _last_line(out / "logs" / f"{n}.log") for n in dead}
+                return f"services stopped early (exit codes {dead}; last words {last})"
+    return done[0]
+
+
+def _last_line(path: Path) -> str:
+    """The last non-empty line of a log file."""
+    lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
+    return lines[-1] if lines else ""

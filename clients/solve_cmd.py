@@ -139,6 +139,18 @@ def describe(event: CandidateMsg | CritiqueMsg) -> str:
     return f"  critic {event.critic}: bad segments {bad or 'none'} of {len(event.labels)}"
 
 
+def error_summary(reason: str) -> dict[str, object]:
+    """The `--json` summary of a session that could not run."""
+    return {
+        "status": f"error: {reason}",
+        "accepted": False,
+        "success": False,
+        "teaching_effort": 0,
+        "path_length": 0.0,
+        "session": "",
+    }
+
+
 def write_record(session: zenoh.Session, keys: Keys, record: SessionLog, out: Path) -> dict:
     """Write the session's JSON record and a picture of its last candidate; their paths."""
     from clients.critic_cmd import draw_candidate
@@ -249,18 +261,7 @@ def run(args: argparse.Namespace) -> int:
         except RemoteError as err:
             print(f"error: {err}", flush=True)
             if args.json:
-                print(
-                    json.dumps(
-                        {
-                            "status": f"error: {err}",
-                            "accepted": False,
-                            "success": False,
-                            "teaching_effort": 0,
-                            "path_length": 0.0,
-                            "session": "",
-                        }
-                    )
-                )
+                print(json.dumps(error_summary(str(err))), flush=True)
             return 2
         finally:
             token.undeclare()
