@@ -248,13 +248,14 @@ class PlannerService:
         self.session.put(self.keys.session(sid, "result"), encode(result))
         log.info(
             "session %s ended: %s, teaching effort %d, path length %.2f rad, %.1f s "
-            "(%.1f s waiting for critiques)",
+            "(%.3f s waiting for %d critiques)",
             sid,
             result.status,
             result.teaching_effort,
             result.path_length,
             result.wall_time,
             run.critic.waited,
+            run.critic.shown,
         )
 
     def _solve(self, run: SessionRun) -> dict[str, Any]:
@@ -264,8 +265,15 @@ class PlannerService:
         the GIL for seconds, which would starve this process's zenoh callbacks (measured: 3.9 s).
         """
         request = run.request
+        started = time.perf_counter()
         problem = self._fetch(request.world, "problem", ProblemMsg)
         observation = self._fetch(request.world, "observation", Observation)
+        log.info(
+            "session %s: problem and map of %s fetched in %.3f s",
+            run.critic.info.session,
+            request.world,
+            time.perf_counter() - started,
+        )
         info = run.critic.info
         run.critic.info = replace(info, joint_names=problem.joint_names)
         here, there = _SPAWN.Pipe()
