@@ -131,6 +131,11 @@ class TrajectoryQP:
         vals = np.concatenate([*vals_q, sign])
         G = sp.csc_matrix((vals, (rows, cols)), shape=(len(lower), n))
         lower, upper = lower[row_order], upper[row_order]
+        #: the rows without their slacks, and each row's slack, for the exact model value
+        n_q = len(np.concatenate(rows_q))
+        self._rows_q = sp.csr_matrix((vals[:n_q], (rows[:n_q], cols[:n_q])), shape=(len(k), n))
+        self._row_slack, self._row_sign = slack[row_order], sign[row_order]
+        self._row_bounds = (lower, upper)
 
         # smoothness sum ||q_{t+1} - q_t||^2 over variable blocks, upper triangle only
         diag = np.zeros(n)
@@ -172,7 +177,13 @@ class TrajectoryQP:
         status = self._solver.solve()
         x = self._solver.result.x
         traj = np.vstack([self.start, x[self._q_cols].reshape(-1, self.dof), self.goal])
-        slacks = np.maximum(x[self._slack_cols], 0.0)
+        # the model's value at x with the smallest slacks x allows (not PIQP's slacks, which
+        # carry its tolerance times the penalty weights)
+        activity = self._rows_q @ x
+        lower, upper = self._row_bounds
+        need = np.where(self._row_sign > 0, lower - activity, activity - upper)
+        slacks = np.zeros(len(self._weight))
+        np.maximum.at(slacks, self._row_slack, need)
         merit = smoothness(traj) + float(self._weight @ slacks)
         info = self._solver.result.info
         return QPSolution(traj, merit, status.name, float(info.run_time))

@@ -62,6 +62,9 @@ class TrajOptCfg:
     min_improvement: float = 1e-5
     #: violation of d_s (m) or of the step bound (rad) still counted as satisfied
     constraint_tol: float = 1e-3
+    #: PIQP's absolute and relative tolerances; looser ones (1e-6) save a few PIQP iterations
+    #: but make the SQP wander (measured on the wall test: no convergence)
+    qp_tolerance: float = 1e-8
     #: how the robot's primitives are covered by spheres
     spheres: SphereCfg = field(default_factory=SphereCfg)
 
@@ -159,6 +162,11 @@ def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinemati
     return kinematics, SelfCollision(kinematics)
 
 
+def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
+    """The arrays of a batch record, in field order, without copying them."""
+    return tuple(getattr(record, f.name) for f in dataclasses.fields(record))
+
+
 def random_initial_trajectory(
     start: np.ndarray,
     goal: np.ndarray,
@@ -192,7 +200,17 @@ class TrajOpt:
         self._from_goal = c.n_steps - self._from_start
         #: spheres that move with the group (the base's cannot avoid anything)
         self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
+        self._moving_links, self._moving_link_of = np.unique(
+            self.kinematics.spheres.link[self._moving], return_inverse=True
+        )
         self._times = {"fk": 0.0, "distance": 0.0, "qp": 0.0}
+        eps = c.qp_tolerance
+        self._qp_settings = {
+            "eps_abs": eps,
+            "eps_rel": eps,
+            "eps_duality_gap_abs": eps,
+            "eps_duality_gap_rel": eps,
+        }
 
     def solve(
         self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None = None
@@ -205,12 +223,23 @@ class TrajOpt:
         a = self._alpha[:, None]
         return (1 - a) * traj[self._seg] + a * traj[self._seg + 1]
 
-    def _env(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (M, S') of the moving spheres to the map, and its gradient."""
-        c, radius = self.cfg, self.kinematics.spheres.radius[self._moving]
-        near = c.safe_distance + c.margin + radius.max()
-        value, grad = self.field.query(batch.centres[:, self._moving], near)
-        return value - radius, grad
+    def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (M, S') of the moving spheres to the map, and its gradient.
+
+        Values at least `near` may be lower bounds: links whose bounding sphere is that far from
+        the map are not looked at sphere by sphere (their gradient is left zero).
+        """
+        s = self.kinematics.spheres
+        links, radius = self._moving_links, s.link_radius[self._moving_links]
+        hub = self.field.query(batch.link_centres[:, links], near + radius.max())[0] - radius
+        value = hub[:, self._moving_link_of]
+        grad = np.zeros((*value.shape, 3))
+        m, k = np.nonzero(value < near)
+        if len(m):
+            sphere = self._moving[k]
+            v, g = self.field.query(batch.centres[m, sphere], near + s.radius[sphere].max())
+            value[m, k], grad[m, k] = v - s.radius[sphere], g
+        return value, grad
 
     def _prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
         """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
@@ -221,7 +250,7 @@ class TrajOpt:
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
-        env, _ = self._env(batch)
+        env, _ = self._env(batch, c.safe_distance + tol)
         ramp_s, ramp_g = self._from_start[:, None], self._from_goal[:, None]
         self._env_req = np.minimum.reduce(
             [
@@ -256,9 +285,10 @@ class TrajOpt:
         t0 = time.perf_counter()
         batch = self.kinematics.evaluate(self._configs(traj))
         t1 = time.perf_counter()
-        env, grad = self._env(batch)
+        env_req = self._swept_required(batch)
+        env, grad = self._env(batch, float(env_req.max()) + c.margin)
         every = c.substeps + 1
-        waypoints = KinematicsBatch(*(a[::every] for a in dataclasses.astuple(batch)))
+        waypoints = KinematicsBatch(*(a[::every] for a in _fields(batch)))
         contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
         contacts = dataclasses.replace(contacts, config=contacts.config * every)
         self_req = self._self_required(contacts.key)
@@ -267,7 +297,6 @@ class TrajOpt:
         self._times["distance"] += t2 - t1
         # l1 over segments of the largest violation in each (one slack per segment in the QP)
         per_segment = np.zeros(c.n_steps)
-        env_req = self._swept_required(batch)
         np.maximum.at(per_segment, self._seg, np.maximum(env_req - env, 0.0).max(axis=1))
         slf = np.maximum(self_req - contacts.value, 0.0)
         np.maximum.at(per_segment, self._seg[contacts.config], slf)
@@ -303,7 +332,7 @@ class TrajOpt:
         env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
         sc = ev.contacts
         keep = inner[sc.config] & (sc.value < ev.self_req + c.margin)
-        sc = SelfContacts(*(a[keep] for a in dataclasses.astuple(sc)))
+        sc = SelfContacts(*(a[keep] for a in _fields(sc)))
         self_rows = self.self_collision.rows(ev.batch, sc)
         self._times["fk"] += time.perf_counter() - t0
         rows = self._distance_rows(
@@ -388,7 +417,7 @@ class TrajOpt:
                 merit = self._merit(traj, ev, mu)
                 groups = self._rows(traj, ev, mu) + [term.rows(traj, mu) for term in terms]
                 t1 = time.perf_counter()
-                qp = TrajectoryQP(start, goal, c.n_steps, groups)
+                qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
                 self._times["qp"] += time.perf_counter() - t1
                 while True:
                     lo = np.maximum(traj[1:-1] - trust, robot.lower)

@@ -153,12 +153,11 @@ def bench_trajopt(args: argparse.Namespace) -> int:
         runs = []
         for variation in range(args.variations):
             runs.append(run_variation(task, variation, args.seed))
-            if not args.json:
-                line = "  ".join(
-                    f"{m}: {runs[-1][m]['ms']:.0f} ms {'safe' if runs[-1][m]['safe'] else 'HIT'}"
-                    for m in METHODS
-                )
-                print(f"{task} variation {variation}: {line}", file=sys.stderr)
+            line = "  ".join(
+                f"{m}: {runs[-1][m]['ms']:.0f} ms {'safe' if runs[-1][m]['safe'] else 'HIT'}"
+                for m in METHODS
+            )
+            print(f"{task} variation {variation}: {line}", file=sys.stderr, flush=True)
         report[task] = {m: summarise([r[m] for r in runs]) for m in METHODS}
     if args.json:
         print(json.dumps(report))
