@@ -3,7 +3,7 @@
 Used by the oracle critic, the evaluation and the tests; the planner never imports it. Robot
 links are the primitives of `planning_spec(head).collision_model`; solids and hazards become
 coal boxes and cylinders in the same pinocchio `GeometryModel`, so one `pin.computeCollisions`
-call answers a configuration. Links fixed to the base (the base itself) never move with the
+call (through coal's AABB-tree broad phase) answers a configuration. Links fixed to the base (the base itself) never move with the
 planning group and are left out of world contacts.
 """
 
@@ -99,7 +99,14 @@ class GroundTruth:
             geoms.addCollisionPair(pin.CollisionPair(a, b))
         self._geoms = geoms
         self._geom_data = pin.GeometryData(geoms)
+        # a second data set for the AABB-tree broad phase, which answers "any contact?" ~4x faster
+        self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            model, geoms, pin.GeometryData(geoms)
+        )
         self._contacts = [contact for _, _, contact in pairs]
+        joints = model.joints[1:]
+        self._linear = np.array([(j.idx_q, j.idx_v) for j in joints if j.nq == 1]).reshape(-1, 2)
+        self._circular = np.array([(j.idx_q, j.idx_v) for j in joints if j.nq == 2]).reshape(-1, 2)
 
     @classmethod
     def of_world(
@@ -144,24 +151,29 @@ class GroundTruth:
             lever[joint.idx_v] = reach
         return lever
 
-    def _collide(self, q: np.ndarray, first: bool) -> bool:
+    def _pin_q(self, q: np.ndarray) -> np.ndarray:
+        """`RobotSpec.to_pin` without its Python loop (this is the checker's hot path)."""
         q = np.asarray(q, dtype=float)
         if q.shape != (self.robot.dof,) or not np.all(np.isfinite(q)):
             raise ValueError(f"q must be {self.robot.dof} finite joint values, got {q!r}")
-        return pin.computeCollisions(
-            self._model, self._data, self._geoms, self._geom_data, self.robot.to_pin(q), first
-        )
+        out = np.empty(self._model.nq)
+        out[self._linear[:, 0]] = q[self._linear[:, 1]]
+        angles = q[self._circular[:, 1]]
+        out[self._circular[:, 0]], out[self._circular[:, 0] + 1] = np.cos(angles), np.sin(angles)
+        return out
 
     def check(self, q: np.ndarray) -> list[Contact]:
         """Every contact of configuration q (8,): solids, hazard regions and self-collisions."""
-        if not self._collide(q, first=False):
+        q_pin = self._pin_q(q)
+        if not pin.computeCollisions(self._model, self._data, self._broad, q_pin, True):
             return []
+        pin.computeCollisions(self._model, self._data, self._geoms, self._geom_data, q_pin, False)
         results = self._geom_data.collisionResults
         return [c for c, r in zip(self._contacts, results, strict=True) if r.isCollision()]
 
     def is_free(self, q: np.ndarray) -> bool:
         """Whether configuration q touches nothing (no solid, hazard or self contact)."""
-        return not self._collide(q, first=True)
+        return not pin.computeCollisions(self._model, self._data, self._broad, self._pin_q(q), True)
 
     def motion_steps(self, q_a: np.ndarray, q_b: np.ndarray, max_step: float = MAX_STEP) -> int:
         """Number of intervals so no robot point moves more than `max_step` metres per interval."""
@@ -183,7 +195,7 @@ class GroundTruth:
         n = self.motion_steps(q_a, q_b, MAX_STEP if max_step is None else max_step)
         for s in np.linspace(0.0, 1.0, n + 1):
             q = q_a + s * (q_b - q_a)
-            if self._collide(q, first=True):
+            if not self.is_free(q):
                 return self.check(q)
         return []
 

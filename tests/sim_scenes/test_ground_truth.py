@@ -97,9 +97,11 @@ def test_self_collision_is_reported() -> None:
         contacts = truth.check(q)
         if contacts:
             assert {c.kind for c in contacts} == {"self"}
-            assert all((c.link, c.other) in robot.self_collision_pairs
-                       or (c.other, c.link) in robot.self_collision_pairs
-                       for c in contacts)  # fmt: skip
+            assert all(
+                (c.link, c.other) in robot.self_collision_pairs
+                or (c.other, c.link) in robot.self_collision_pairs
+                for c in contacts
+            )
             return
     pytest.fail("no self-colliding configuration in 3000 random samples")
 

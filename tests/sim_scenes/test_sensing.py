@@ -69,8 +69,9 @@ def test_octomap_bytes_decode_to_the_same_grid() -> None:
 def test_nominal_box_map_misses_the_unsensed_faces() -> None:
     scene = make_scene("box", 0)
     grid = observe(scene).to_grid()
-    seen = dataclasses.replace(scene, solids=tuple(dataclasses.replace(s, sensed=True)
-                                                   for s in scene.solids))  # fmt: skip
+    seen = dataclasses.replace(
+        scene, solids=tuple(dataclasses.replace(s, sensed=True) for s in scene.solids)
+    )
     grid_all = observe(seen).to_grid()
     sensed = [s for s in scene.solids if s.sensed]
     unsensed = [s for s in scene.solids if not s.sensed]
