@@ -3,8 +3,8 @@
 Used by the oracle critic, the evaluation and the tests; the planner never imports it. Robot
 links are the primitives of `planning_spec(head).collision_model`; solids and hazards become
 coal boxes and cylinders in the same pinocchio `GeometryModel`, so one `pin.computeCollisions`
-call (through coal's AABB-tree broad phase) answers a configuration. Links fixed to the base (the base itself) never move with the
-planning group and are left out of world contacts.
+call (through coal's AABB-tree broad phase) answers a configuration. Links fixed to the base
+(the base itself) never move with the planning group and are left out of world contacts.
 """
 
 from __future__ import annotations
