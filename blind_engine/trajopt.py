@@ -4,15 +4,13 @@ Formulation (1) of the paper without the pose terms: smoothness cost (1a), fixed
 (1b), signed distance of every robot sphere to the observed occupied voxels at least d_s (1c) at
 every waypoint and at interpolated configurations between waypoints (so that nothing tunnels
 through a thin wall), self-collision of non-adjacent links, joint limits and a bound on each
-joint's step. Nonconvex constraints enter each QP linearised, as l1 penalties with slacks; a
-trust region follows the ratio of true to model improvement, and the penalty grows until the
-constraints hold.
+joint's step (the constraints live in `blind_engine.collision_constraints`). Nonconvex
+constraints enter each QP linearised, as l1 penalties with slacks; a trust region follows the
+ratio of true to model improvement, and the penalty grows until the constraints hold.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,11 +18,11 @@ from typing import Protocol
 
 import numpy as np
 
+from blind_engine.collision_constraints import Evaluation, TrajectoryConstraints
 from blind_engine.distance_field import DistanceField
-from blind_engine.kinematics import KinematicsBatch, SphereCfg, SphereKinematics
+from blind_engine.kinematics import SphereCfg
 from blind_engine.qp import PenaltyRows, TrajectoryQP, smoothness
 from blind_engine.robot_model import RobotSpec
-from blind_engine.self_collision import SelfCollision, SelfContacts
 
 
 @dataclass(frozen=True)
@@ -135,38 +133,6 @@ class Term(Protocol):
         """Whether the term holds within its tolerance (if not, the penalty keeps growing)."""
 
 
-@dataclass(frozen=True, eq=False)
-class _Evaluation:
-    """Kinematics and constraint values at one trajectory."""
-
-    batch: KinematicsBatch
-    #: signed distance of each moving sphere to the map at each checked configuration, (M, S')
-    env: np.ndarray
-    env_grad: np.ndarray
-    #: distance each moving sphere must keep at each configuration, (M, S')
-    env_req: np.ndarray
-    #: self-collision contacts at the waypoints, and their required distances
-    contacts: SelfContacts
-    self_req: np.ndarray
-    #: violation sums (collision m, steps rad), largest violation, penalty of extra terms
-    collision_sum: float
-    step_sum: float
-    worst: float
-    extra: float
-
-
-@functools.lru_cache(maxsize=8)
-def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinematics, SelfCollision]:
-    """Sphere kinematics and self-collision model of a robot, built once per robot and covering."""
-    kinematics = SphereKinematics(robot, spheres)
-    return kinematics, SelfCollision(kinematics)
-
-
-def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
-    """The arrays of a batch record, in field order, without copying them."""
-    return tuple(getattr(record, f.name) for f in dataclasses.fields(record))
-
-
 def random_initial_trajectory(
     start: np.ndarray,
     goal: np.ndarray,
@@ -189,22 +155,9 @@ class TrajOpt:
     def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg | None = None):
         self.robot, self.field = robot, field
         self.cfg = cfg or TrajOptCfg()
-        self.kinematics, self.self_collision = robot_geometry(robot, self.cfg.spheres)
-        c = self.cfg
-        alpha = np.arange(c.substeps + 1) / (c.substeps + 1)
-        #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m]
-        self._seg = np.append(np.repeat(np.arange(c.n_steps), c.substeps + 1), c.n_steps - 1)
-        self._alpha = np.append(np.tile(alpha, c.n_steps), 1.0)
-        #: time of each configuration in steps from the start and from the goal
-        self._from_start = self._seg + self._alpha
-        self._from_goal = c.n_steps - self._from_start
-        #: spheres that move with the group (the base's cannot avoid anything)
-        self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
-        self._moving_links, self._moving_link_of = np.unique(
-            self.kinematics.spheres.link[self._moving], return_inverse=True
-        )
-        self._times = {"fk": 0.0, "distance": 0.0, "qp": 0.0}
-        eps = c.qp_tolerance
+        self.constraints = TrajectoryConstraints(robot, field, self.cfg)
+        self.kinematics = self.constraints.kinematics
+        eps = self.cfg.qp_tolerance
         self._qp_settings = {
             "eps_abs": eps,
             "eps_rel": eps,
@@ -218,184 +171,24 @@ class TrajOpt:
         """Optimise from a straight joint-space line (or `init`, (T+1, dof)) to a trajectory."""
         return self._optimise(start, goal, init, ())
 
-    def _configs(self, traj: np.ndarray) -> np.ndarray:
-        """Waypoints and interpolated configurations (M, dof), in order along the motion."""
-        a = self._alpha[:, None]
-        return (1 - a) * traj[self._seg] + a * traj[self._seg + 1]
-
-    def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (M, S') of the moving spheres to the map, and its gradient.
-
-        Values at least `near` may be lower bounds: links whose bounding sphere is that far from
-        the map are not looked at sphere by sphere (their gradient is left zero).
-        """
-        s = self.kinematics.spheres
-        links, radius = self._moving_links, s.link_radius[self._moving_links]
-        hub = self.field.query(batch.link_centres[:, links], near + radius.max())[0] - radius
-        value = hub[:, self._moving_link_of]
-        grad = np.zeros((*value.shape, 3))
-        m, k = np.nonzero(value < near)
-        if len(m):
-            sphere = self._moving[k]
-            v, g = self.field.query(batch.centres[m, sphere], near + s.radius[sphere].max())
-            value[m, k], grad[m, k] = v - s.radius[sphere], g
-        return value, grad
-
-    def _prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
-        """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
-
-        A start or goal closer than d_s to the map cannot be moved; the required distance rises
-        from the endpoint's own distance by d_s per step away from it. Self contacts: see
-        `_self_required`.
-        """
-        c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
-        batch = self.kinematics.evaluate(np.array([start, goal]))
-        env, _ = self._env(batch, c.safe_distance + tol)
-        ramp_s, ramp_g = self._from_start[:, None], self._from_goal[:, None]
-        self._env_req = np.minimum.reduce(
-            [
-                np.full((len(self._seg), len(self._moving)), c.safe_distance),
-                env[0] - tol + c.safe_distance * ramp_s,
-                env[1] - tol + c.safe_distance * ramp_g,
-            ]
-        )
-        ends = self.self_collision.contacts(batch, np.inf)
-        self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
-        self._self_end[ends.config, ends.key] = ends.value - tol
-
-    def _swept_required(self, batch: KinematicsBatch) -> np.ndarray:
-        """Required map distance per configuration and moving sphere, (M, S'), grown by half the
-        sphere's displacement to its neighbouring configurations: by the field's 1-Lipschitz
-        bound the sphere then keeps d_s along the whole motion between checked configurations,
-        not only at them (continuous collision checking with swept spheres)."""
-        centres = batch.centres[:, self._moving]
-        step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
-        moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
-        relaxed = self._env_req < self.cfg.safe_distance
-        return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
-
-    def _self_required(self, key: np.ndarray) -> np.ndarray:
-        """Required distance of self contacts: self_distance, or less for a pair that is closer
-        at the start or goal (the spheres overlap conservatively at some rest poses), which
-        must then not get closer anywhere along the motion."""
-        return np.minimum(self._self_end[:, key].min(axis=0), self.cfg.self_distance)
-
-    def _evaluate(self, traj: np.ndarray, terms: Sequence[Term], mu: float) -> _Evaluation:
-        c = self.cfg
-        t0 = time.perf_counter()
-        batch = self.kinematics.evaluate(self._configs(traj))
-        t1 = time.perf_counter()
-        env_req = self._swept_required(batch)
-        env, grad = self._env(batch, float(env_req.max()) + c.margin)
-        every = c.substeps + 1
-        waypoints = KinematicsBatch(*(a[::every] for a in _fields(batch)))
-        contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
-        contacts = dataclasses.replace(contacts, config=contacts.config * every)
-        self_req = self._self_required(contacts.key)
-        t2 = time.perf_counter()
-        self._times["fk"] += t1 - t0
-        self._times["distance"] += t2 - t1
-        # l1 over segments of the largest violation in each (one slack per segment in the QP)
-        per_segment = np.zeros(c.n_steps)
-        np.maximum.at(per_segment, self._seg, np.maximum(env_req - env, 0.0).max(axis=1))
-        slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_segment, self._seg[contacts.config], slf)
-        step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
-        worst = max(per_segment.max(), step.max())
+    def _measure(
+        self, traj: np.ndarray, terms: Sequence[Term], mu: float
+    ) -> tuple[Evaluation, float]:
+        """Constraint values at a trajectory and its merit: cost plus weighted violations."""
+        ev = self.constraints.evaluate(traj)
         extra = sum(term.penalty(traj, mu) for term in terms)
-        return _Evaluation(
-            batch,
-            env,
-            grad,
-            env_req,
-            contacts,
-            self_req,
-            float(per_segment.sum()),
-            float(step.sum()),
-            worst,
-            extra,
-        )
-
-    def _merit(self, traj: np.ndarray, ev: _Evaluation, mu: float) -> float:
-        return smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + ev.extra
-
-    def _rows(self, traj: np.ndarray, ev: _Evaluation, mu: float) -> list[PenaltyRows]:
-        """Collision, self-collision and step rows linearised at a trajectory."""
-        c, kin = self.cfg, self.kinematics
-        configs = self._configs(traj)
-        t0 = time.perf_counter()
-        inner = np.zeros(len(configs), dtype=bool)
-        inner[1:-1] = True
-        m, k = np.nonzero((ev.env < ev.env_req + c.margin) & inner[:, None])
-        normal = ev.env_grad[m, k]
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
-        sc = ev.contacts
-        keep = inner[sc.config] & (sc.value < ev.self_req + c.margin)
-        sc = SelfContacts(*(a[keep] for a in _fields(sc)))
-        self_rows = self.self_collision.rows(ev.batch, sc)
-        self._times["fk"] += time.perf_counter() - t0
-        rows = self._distance_rows(
-            np.concatenate([m, sc.config]),
-            np.concatenate([env_rows, self_rows]),
-            np.concatenate([ev.env[m, k], sc.value]),
-            np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
-            configs,
-            mu,
-        )
-        return [rows, self._step_rows(mu)]
-
-    def _distance_rows(
-        self,
-        m: np.ndarray,
-        grad: np.ndarray,
-        value: np.ndarray,
-        required: np.ndarray,
-        configs: np.ndarray,
-        mu: float,
-    ) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s_seg(m) >= required, one row per (configuration m)
-        pair; the rows of a segment share one slack, which keeps the multistage blocks small."""
-        seg, alpha = self._seg[m], self._alpha[m][:, None]
-        coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
-        n = len(m)
-        lower = required - value + np.einsum("kd,kd->k", grad, configs[m])
-        return PenaltyRows(
-            waypoint=np.stack([seg, seg + 1], axis=1),
-            coef=coef,
-            lower=lower,
-            upper=np.full(n, np.inf),
-            slack=seg,
-            sign=np.ones(n),
-            weight=np.full(self.cfg.n_steps, mu),
-        )
-
-    def _step_rows(self, mu: float) -> PenaltyRows:
-        """-max_step <= q_{t+1} - q_t <= max_step per joint, one shared slack per step."""
-        T, dof, ms = self.cfg.n_steps, self.robot.dof, self.cfg.max_step
-        t = np.repeat(np.arange(T), dof)
-        eye = np.tile(np.eye(dof), (T, 1))
-        coef = np.stack([-eye, eye], axis=1)
-        both = np.concatenate
-        n = T * dof
-        return PenaltyRows(
-            waypoint=both([np.stack([t, t + 1], 1)] * 2),
-            coef=both([coef, coef]),
-            lower=both([np.full(n, -np.inf), np.full(n, -ms)]),
-            upper=both([np.full(n, ms), np.full(n, np.inf)]),
-            slack=both([t, t]),
-            sign=both([-np.ones(n), np.ones(n)]),
-            weight=np.full(T, mu),
-        )
+        return ev, smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
 
     def _optimise(
         self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None, terms: Sequence[Term]
     ) -> TrajOptResult:
         c, robot = self.cfg, self.robot
         t_begin = time.perf_counter()
-        self._times = {"fk": 0.0, "distance": 0.0, "qp": 0.0}
+        constraints = self.constraints
+        constraints.times = {"fk": 0.0, "distance": 0.0}
+        qp_time = 0.0
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
-        self._prepare(start, goal)
+        constraints.prepare(start, goal)
         if init is None:
             traj = np.linspace(start, goal, c.n_steps + 1)
         else:
@@ -407,24 +200,23 @@ class TrajOpt:
             traj = np.clip(traj, robot.lower, robot.upper)
             traj[0], traj[-1] = start, goal
         mu, trust = c.penalty_init, c.trust_init
-        ev = self._evaluate(traj, terms, mu)
+        ev, merit = self._measure(traj, terms, mu)
         iterations = qp_solves = 0
         status = ""
         while not status:
             converged = False
             while not converged and iterations < c.max_iterations:
                 iterations += 1
-                merit = self._merit(traj, ev, mu)
-                groups = self._rows(traj, ev, mu) + [term.rows(traj, mu) for term in terms]
+                groups = constraints.rows(traj, ev, mu) + [t.rows(traj, mu) for t in terms]
                 t1 = time.perf_counter()
                 qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
-                self._times["qp"] += time.perf_counter() - t1
+                qp_time += time.perf_counter() - t1
                 while True:
                     lo = np.maximum(traj[1:-1] - trust, robot.lower)
                     hi = np.minimum(traj[1:-1] + trust, robot.upper)
                     t1 = time.perf_counter()
                     sol = qp.solve(lo, hi)
-                    self._times["qp"] += time.perf_counter() - t1
+                    qp_time += time.perf_counter() - t1
                     qp_solves += 1
                     model_gain = merit - sol.model_merit
                     if sol.status != "PIQP_SOLVED" and model_gain <= 0:
@@ -433,10 +225,9 @@ class TrajOpt:
                     if model_gain < c.min_improvement:
                         converged = True
                         break
-                    new_ev = self._evaluate(sol.trajectory, terms, mu)
-                    true_gain = merit - self._merit(sol.trajectory, new_ev, mu)
-                    if true_gain > c.improve_ratio * model_gain:
-                        traj, ev = sol.trajectory, new_ev
+                    new_ev, new_merit = self._measure(sol.trajectory, terms, mu)
+                    if merit - new_merit > c.improve_ratio * model_gain:
+                        traj, ev, merit = sol.trajectory, new_ev, new_merit
                         trust = min(trust * c.trust_expand, c.trust_max)
                         break
                     trust *= c.trust_shrink
@@ -459,15 +250,10 @@ class TrajOpt:
             else:
                 mu *= c.penalty_factor
                 trust = max(trust, c.trust_init)
-                ev = self._evaluate(traj, terms, mu)
+                ev, merit = self._measure(traj, terms, mu)
         elapsed = time.perf_counter() - t_begin
-        times = self._times
-        profile = Profile(
-            fk=times["fk"],
-            distance=times["distance"],
-            qp=times["qp"],
-            other=max(elapsed - times["fk"] - times["distance"] - times["qp"], 0.0),
-        )
+        fk, distance = constraints.times["fk"], constraints.times["distance"]
+        profile = Profile(fk, distance, qp_time, max(elapsed - fk - distance - qp_time, 0.0))
         result = TrajOptResult(
             trajectory=traj,
             success=ev.worst <= c.constraint_tol,

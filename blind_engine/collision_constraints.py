@@ -1,0 +1,247 @@
+"""The collision constraints (1c) of TrajOpt over a whole trajectory, evaluated and linearised.
+
+Each moving robot sphere keeps d_s from the observed map at every waypoint and at interpolated
+configurations between waypoints, with a margin of half its motion to the neighbouring ones
+(swept spheres, so that nothing tunnels through a thin wall); links that may collide keep
+`self_distance` at every waypoint. All configurations are handled at once: one batched
+kinematics call, one distance-field query, one self-collision query per evaluation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from blind_engine.distance_field import DistanceField
+from blind_engine.kinematics import KinematicsBatch, SphereCfg, SphereKinematics
+from blind_engine.qp import PenaltyRows
+from blind_engine.robot_model import RobotSpec
+from blind_engine.self_collision import SelfCollision, SelfContacts
+
+if TYPE_CHECKING:
+    from blind_engine.trajopt import TrajOptCfg
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Kinematics and constraint values at one trajectory."""
+
+    batch: KinematicsBatch
+    #: signed distance of each moving sphere to the map at each checked configuration, (M, S')
+    env: np.ndarray
+    env_grad: np.ndarray
+    #: distance each moving sphere must keep at each configuration, (M, S')
+    env_req: np.ndarray
+    #: self-collision contacts at the waypoints, and their required distances
+    contacts: SelfContacts
+    self_req: np.ndarray
+    #: violation sums (collision m, steps rad) and the largest violation
+    collision_sum: float
+    step_sum: float
+    worst: float
+
+
+@functools.lru_cache(maxsize=8)
+def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinematics, SelfCollision]:
+    """Sphere kinematics and self-collision model of a robot, built once per robot and covering."""
+    kinematics = SphereKinematics(robot, spheres)
+    return kinematics, SelfCollision(kinematics)
+
+
+def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
+    """The arrays of a batch record, in field order, without copying them."""
+    return tuple(getattr(record, f.name) for f in dataclasses.fields(record))
+
+
+class TrajectoryConstraints:
+    """Collision, self-collision and step constraints of one robot, map and discretisation."""
+
+    def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg) -> None:
+        self.robot, self.field, self.cfg = robot, field, cfg
+        self.kinematics, self.self_collision = robot_geometry(robot, cfg.spheres)
+        c = cfg
+        alpha = np.arange(c.substeps + 1) / (c.substeps + 1)
+        #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m]
+        self._seg = np.append(np.repeat(np.arange(c.n_steps), c.substeps + 1), c.n_steps - 1)
+        self._alpha = np.append(np.tile(alpha, c.n_steps), 1.0)
+        #: time of each configuration in steps from the start and from the goal
+        self._from_start = self._seg + self._alpha
+        self._from_goal = c.n_steps - self._from_start
+        #: spheres that move with the group (the base's cannot avoid anything)
+        self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
+        self._moving_links, self._moving_link_of = np.unique(
+            self.kinematics.spheres.link[self._moving], return_inverse=True
+        )
+        #: seconds spent in kinematics and in distance queries, reset by the optimiser
+        self.times = {"fk": 0.0, "distance": 0.0}
+
+    def configs(self, traj: np.ndarray) -> np.ndarray:
+        """Waypoints and interpolated configurations (M, dof), in order along the motion."""
+        a = self._alpha[:, None]
+        return (1 - a) * traj[self._seg] + a * traj[self._seg + 1]
+
+    def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (M, S') of the moving spheres to the map, and its gradient.
+
+        Values at least `near` may be lower bounds: links whose bounding sphere is that far from
+        the map are not looked at sphere by sphere (their gradient is left zero).
+        """
+        s = self.kinematics.spheres
+        links, radius = self._moving_links, s.link_radius[self._moving_links]
+        hub = self.field.query(batch.link_centres[:, links], near + radius.max())[0] - radius
+        value = hub[:, self._moving_link_of]
+        grad = np.zeros((*value.shape, 3))
+        m, k = np.nonzero(value < near)
+        if len(m):
+            sphere = self._moving[k]
+            v, g = self.field.query(batch.centres[m, sphere], near + s.radius[sphere].max())
+            value[m, k], grad[m, k] = v - s.radius[sphere], g
+        return value, grad
+
+    def prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
+        """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
+
+        A start or goal closer than d_s to the map cannot be moved; the required distance rises
+        from the endpoint's own distance by d_s per step away from it. Self contacts: see
+        `_self_required`.
+        """
+        c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
+        batch = self.kinematics.evaluate(np.array([start, goal]))
+        env, _ = self._env(batch, c.safe_distance + tol)
+        ramp_s, ramp_g = self._from_start[:, None], self._from_goal[:, None]
+        self._env_req = np.minimum.reduce(
+            [
+                np.full((len(self._seg), len(self._moving)), c.safe_distance),
+                env[0] - tol + c.safe_distance * ramp_s,
+                env[1] - tol + c.safe_distance * ramp_g,
+            ]
+        )
+        ends = self.self_collision.contacts(batch, np.inf)
+        self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
+        self._self_end[ends.config, ends.key] = ends.value - tol
+
+    def _swept_required(self, batch: KinematicsBatch) -> np.ndarray:
+        """Required map distance per configuration and moving sphere, (M, S'), grown by half the
+        sphere's displacement to its neighbouring configurations: by the field's 1-Lipschitz
+        bound the sphere then keeps d_s along the whole motion between checked configurations,
+        not only at them (continuous collision checking with swept spheres)."""
+        centres = batch.centres[:, self._moving]
+        step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
+        moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
+        relaxed = self._env_req < self.cfg.safe_distance
+        return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
+
+    def _self_required(self, key: np.ndarray) -> np.ndarray:
+        """Required distance of self contacts: self_distance, or less for a pair that is closer
+        at the start or goal (the spheres overlap conservatively at some rest poses), which
+        must then not get closer anywhere along the motion."""
+        return np.minimum(self._self_end[:, key].min(axis=0), self.cfg.self_distance)
+
+    def evaluate(self, traj: np.ndarray) -> Evaluation:
+        """Distances, required distances and violations at a trajectory (T+1, dof)."""
+        c = self.cfg
+        t0 = time.perf_counter()
+        batch = self.kinematics.evaluate(self.configs(traj))
+        t1 = time.perf_counter()
+        env_req = self._swept_required(batch)
+        env, grad = self._env(batch, float(env_req.max()) + c.margin)
+        every = c.substeps + 1
+        waypoints = KinematicsBatch(*(a[::every] for a in _fields(batch)))
+        contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
+        contacts = dataclasses.replace(contacts, config=contacts.config * every)
+        self_req = self._self_required(contacts.key)
+        t2 = time.perf_counter()
+        self.times["fk"] += t1 - t0
+        self.times["distance"] += t2 - t1
+        # l1 over segments of the largest violation in each (one slack per segment in the QP)
+        per_segment = np.zeros(c.n_steps)
+        np.maximum.at(per_segment, self._seg, np.maximum(env_req - env, 0.0).max(axis=1))
+        slf = np.maximum(self_req - contacts.value, 0.0)
+        np.maximum.at(per_segment, self._seg[contacts.config], slf)
+        step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
+        worst = max(per_segment.max(), step.max())
+        return Evaluation(
+            batch,
+            env,
+            grad,
+            env_req,
+            contacts,
+            self_req,
+            float(per_segment.sum()),
+            float(step.sum()),
+            worst,
+        )
+
+    def rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> list[PenaltyRows]:
+        """Collision, self-collision and step rows linearised at a trajectory."""
+        c, kin = self.cfg, self.kinematics
+        configs = self.configs(traj)
+        t0 = time.perf_counter()
+        inner = np.zeros(len(configs), dtype=bool)
+        inner[1:-1] = True
+        m, k = np.nonzero((ev.env < ev.env_req + c.margin) & inner[:, None])
+        normal = ev.env_grad[m, k]
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
+        sc = ev.contacts
+        keep = inner[sc.config] & (sc.value < ev.self_req + c.margin)
+        sc = SelfContacts(*(a[keep] for a in _fields(sc)))
+        self_rows = self.self_collision.rows(ev.batch, sc)
+        self.times["fk"] += time.perf_counter() - t0
+        rows = self._distance_rows(
+            np.concatenate([m, sc.config]),
+            np.concatenate([env_rows, self_rows]),
+            np.concatenate([ev.env[m, k], sc.value]),
+            np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
+            configs,
+            mu,
+        )
+        return [rows, self._step_rows(mu)]
+
+    def _distance_rows(
+        self,
+        m: np.ndarray,
+        grad: np.ndarray,
+        value: np.ndarray,
+        required: np.ndarray,
+        configs: np.ndarray,
+        mu: float,
+    ) -> PenaltyRows:
+        """value + grad . (q(m) - q0(m)) + s_seg(m) >= required, one row per (configuration m)
+        pair; the rows of a segment share one slack, which keeps the multistage blocks small."""
+        seg, alpha = self._seg[m], self._alpha[m][:, None]
+        coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
+        n = len(m)
+        lower = required - value + np.einsum("kd,kd->k", grad, configs[m])
+        return PenaltyRows(
+            waypoint=np.stack([seg, seg + 1], axis=1),
+            coef=coef,
+            lower=lower,
+            upper=np.full(n, np.inf),
+            slack=seg,
+            sign=np.ones(n),
+            weight=np.full(self.cfg.n_steps, mu),
+        )
+
+    def _step_rows(self, mu: float) -> PenaltyRows:
+        """-max_step <= q_{t+1} - q_t <= max_step per joint, one shared slack per step."""
+        T, dof, ms = self.cfg.n_steps, self.robot.dof, self.cfg.max_step
+        t = np.repeat(np.arange(T), dof)
+        eye = np.tile(np.eye(dof), (T, 1))
+        coef = np.stack([-eye, eye], axis=1)
+        both = np.concatenate
+        n = T * dof
+        return PenaltyRows(
+            waypoint=both([np.stack([t, t + 1], 1)] * 2),
+            coef=both([coef, coef]),
+            lower=both([np.full(n, -np.inf), np.full(n, -ms)]),
+            upper=both([np.full(n, ms), np.full(n, np.inf)]),
+            slack=both([t, t]),
+            sign=both([-np.ones(n), np.ones(n)]),
+            weight=np.full(T, mu),
+        )
