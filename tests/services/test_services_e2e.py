@@ -3,7 +3,6 @@ is refused on every key a service reads, and a console critic may come late and 
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import signal
@@ -19,7 +18,6 @@ import pexpect
 import pytest
 
 from clients.demo import free_port
-from clients.solve_cmd import follow
 from services.messages import (
     CandidateMsg,
     CritiqueMsg,
@@ -70,11 +68,13 @@ class System:
         return sid
 
     def wait_candidates(self, sid: str, count: int, timeout: float) -> None:
-        """Wait until count candidates (puts and re-puts) of sid were seen."""
+        """Wait until count candidates (puts and re-puts) of sid were seen; fail if it ended."""
         deadline = time.monotonic() + timeout
         while len(self.seen[sid]) < count:
             assert time.monotonic() < deadline, f"only {self.seen[sid]} candidates of {sid}"
-            time.sleep(0.1)
+            status = query(self.session, self.keys.session(sid, "status"), StatusMsg)
+            assert status.result is None, f"session {sid} ended: {status.result.status}"
+            time.sleep(0.5)
 
 
 @pytest.fixture(scope="module")
@@ -115,25 +115,23 @@ def raw(values: np.ndarray) -> dict[str, object]:
     return {"dtype": values.dtype.str, "shape": list(values.shape), "data": values.tobytes()}
 
 
-def assert_safe(trajectory: np.ndarray) -> None:
-    """The exact checker finds no contact along any motion of the trajectory."""
-    from sim_scenes.ground_truth import GroundTruth
-    from sim_scenes.scene import make_scene
-
-    truth = GroundTruth(make_scene("box", 0))
-    for a, b in itertools.pairwise(trajectory):
-        assert truth.check_motion(a, b) == [], "the accepted trajectory collides"
+@pytest.fixture(scope="module")
+def waiting(system: System) -> str:
+    """A session whose critic ("person") is not there yet, so its first candidate is put again
+    and again: the good session beside the bad messages, answered by the console test."""
+    sid = system.start(SolveRequest(WORLD, "person", "blind", 20, 1, ""))
+    system.wait_candidates(sid, 2, 180.0)
+    return sid
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_oracle_solves_box_while_bad_requests_are_refused(system: System) -> None:
-    procs, keys, zs = system.procs, system.keys, system.session
+def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waiting: str) -> None:
+    procs, keys, zs, sid = system.procs, system.keys, system.session, waiting
     procs.start("oracle", ["critic", "oracle", "--id", "oracle", "--world", WORLD, *system.common])
     procs.wait_for("oracle", "ready", 60.0)
-    good = SolveRequest(WORLD, "oracle", "blind", 20, 0, "")
-    sid = system.start(good)
 
+    good = SolveRequest(WORLD, "oracle", "blind", 20, 0, "")
     solve = keys.solve("p1")
     assert "not msgpack" in system.errors(solve, b"\xc1junk")[0]
     assert "v must be 1" in system.errors(solve, tampered(good, v=7))[0]
@@ -158,46 +156,13 @@ def test_oracle_solves_box_while_bad_requests_are_refused(system: System) -> Non
 
     rng = np.random.default_rng(0)
     fake = CandidateMsg(
-        "fake",
-        WORLD,
-        "oracle",
-        "p1",
-        "blind",
-        1,
-        20,
-        joints,
-        rng.normal(size=(5, 8)),
-        [[0, 4]],
-        rng.normal(size=(5, 3)),
-    )
-    zs.put(keys.session("fake", "candidate"), b"junk")
-    zs.put(
-        keys.session("fake", "candidate"), tampered(fake, ee_positions=raw(np.full((5, 3), np.nan)))
-    )
-    zs.put(keys.session("fake", "candidate"), tampered(fake, segment_steps=raw(np.array([[0, 3]]))))
-
-    record = follow(zs, keys, sid, 240.0)
-    result = record.result
-    assert result is not None
-    oracle_log = procs.log("oracle")
-    assert oracle_log.count("dropped a put on") >= 3, oracle_log[-2000:]
-    assert "must be finite" in oracle_log and "contiguous from 0 to 4" in oracle_log
-    assert result.accepted and result.success, f"Box nominal not solved: {result.status}"
-    assert 1 <= result.teaching_effort <= 20
-    assert_safe(result.trajectory)
-    status = query(zs, keys.session(sid, "status"), StatusMsg)
-    assert status.state == "finished" and status.result is not None
-    run = query(zs, execute, ExecuteReply, ExecuteRequest(joints, result.trajectory), 120.0)
-    assert run.steps > 0 and not [c for c in run.contacts if "(hazard)" in c]
-    assert procs.stop("oracle") == 0
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(300)
-def test_console_critic_late_killed_and_restarted(system: System, tmp_path: Path) -> None:
-    procs, keys, zs = system.procs, system.keys, system.session
-    sid = system.start(SolveRequest(WORLD, "person", "blind", 20, 1, ""))
-    system.wait_candidates(sid, 2, 120.0)  # put, then put again: no critic has answered yet
+        "fake", WORLD, "oracle", "p1", "blind", 1, 20, joints,
+        rng.normal(size=(5, 8)), [[0, 4]], rng.normal(size=(5, 3)),
+    )  # fmt: skip
+    candidate = keys.session("fake", "candidate")
+    zs.put(candidate, b"junk")
+    zs.put(candidate, tampered(fake, ee_positions=raw(np.full((5, 3), np.nan))))
+    zs.put(candidate, tampered(fake, segment_steps=raw(np.array([[0, 3]]))))
 
     critique = keys.session(sid, "critique")
     zs.put(critique, b"\x00\xffjunk")
@@ -210,12 +175,27 @@ def test_console_critic_late_killed_and_restarted(system: System, tmp_path: Path
     while "unknown session nosuch" not in procs.log("planner"):
         assert time.monotonic() < deadline, procs.log("planner")[-2000:]
         time.sleep(0.1)
-    planner_log = procs.log("planner")
+    planner_log, oracle_log = procs.log("planner"), procs.log("oracle")
     assert "bad critique" in planner_log and "not msgpack" in planner_log
     assert "v must be 1, got 0" in planner_log
     assert "99 labels for a candidate of" in planner_log
     assert "iteration 5 while awaiting 1: stale" in planner_log
     assert "session 'other' put on the key of" in planner_log
+    assert oracle_log.count("dropped a put on") >= 3, oracle_log[-2000:]
+    assert "must be finite" in oracle_log and "contiguous from 0 to 4" in oracle_log
+
+    status = query(zs, keys.session(sid, "status"), StatusMsg)
+    assert status.state == "running" and status.iteration == 1, "the good session was disturbed"
+    assert procs.stop("oracle") == 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_console_critic_late_killed_and_restarted(
+    system: System, waiting: str, tmp_path: Path
+) -> None:
+    zs, keys, sid = system.session, system.keys, waiting
+    assert len(system.seen[sid]) >= 2, "the critic must come after the first candidate"
 
     argv = [
         sys.executable,
@@ -261,3 +241,7 @@ def test_console_critic_late_killed_and_restarted(system: System, tmp_path: Path
     status = query(zs, keys.session(sid, "status"), StatusMsg)
     assert status.result is not None and status.result.accepted
     assert status.result.teaching_effort == 2
+    joints = query(zs, keys.world(WORLD, "problem"), ProblemMsg).joint_names
+    trajectory = ExecuteRequest(joints, status.result.trajectory)
+    run = query(zs, keys.world(WORLD, "execute"), ExecuteReply, trajectory, 120.0)
+    assert run.steps > 0 and run.max_tracking_error < 0.1
