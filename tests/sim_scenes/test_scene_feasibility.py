@@ -6,6 +6,8 @@ path it returns is then re-checked segment by segment with `GroundTruth.check_mo
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from ompl import base as ob
@@ -15,10 +17,11 @@ from ompl import util as ou
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import N_VARIATIONS, make_scene
 
-#: seconds RRT-Connect may take per attempt, and attempts per problem (restarts beat one long
-#: run: its solve times here are heavy-tailed)
-TIME_LIMIT = 2.0
-ATTEMPTS = 4
+#: CPU seconds RRT-Connect may take per attempt (CPU, not wall time: the machine is shared), and
+#: attempts per problem (restarts beat one long run: solve times here are heavy-tailed; measured
+#: 0.3-4.7 s, median 1.3 s, on the 20 Stove variations)
+TIME_LIMIT = 3.0
+ATTEMPTS = 3
 #: OMPL's state-validity resolution along edges, as a fraction of the space's extent (~13 rad)
 RESOLUTION = 0.002
 
@@ -47,7 +50,9 @@ def plan(truth: GroundTruth, start: np.ndarray, goal: np.ndarray) -> np.ndarray 
     for _ in range(ATTEMPTS):
         setup.clear()
         setup.setPlanner(og.RRTConnect(setup.getSpaceInformation()))
-        if setup.solve(TIME_LIMIT) and setup.haveExactSolutionPath():
+        deadline = time.process_time() + TIME_LIMIT
+        done = ob.PlannerTerminationCondition(lambda d=deadline: time.process_time() > d)
+        if setup.solve(done) and setup.haveExactSolutionPath():
             break
     else:
         return None
