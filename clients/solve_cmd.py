@@ -218,17 +218,14 @@ def run(args: argparse.Namespace) -> int:
         token = session.liveliness().declare_token(keys.alive("solve", args.id))
         try:
             planner = alive(session, keys, "planner", args.planner or "*", args.wait)[0]
+            sid = query(session, keys.solve(planner), SolveReply, request).session
             print(
-                f"planner {planner}: {args.method} on {args.world}, critic {args.critic}",
+                f"session {sid} on planner {planner}: {args.method} on {args.world}, critic "
+                f"{args.critic}",
                 flush=True,
             )
-            record = solve_remote(
-                session,
-                keys,
-                request,
-                planner,
-                args.timeout,
-                lambda e: print(describe(e), flush=True),
+            record = follow(
+                session, keys, sid, args.timeout, lambda e: print(describe(e), flush=True)
             )
             result = record.result
             assert result is not None
