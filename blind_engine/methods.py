@@ -13,7 +13,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -39,7 +39,7 @@ from blind_engine.experience_graph import (
     build_experience_graph,
     task_model,
 )
-from blind_engine.features import farthest_points, make_features
+from blind_engine.features import make_features
 from blind_engine.grid_model import GridCfg, grid_task_model
 from blind_engine.guidance import make_guidance
 from blind_engine.guided_trajopt import GuidedTrajOpt, PoseTarget
@@ -66,16 +66,15 @@ class MethodCfg:
     trajopt: TrajOptCfg = field(default_factory=TrajOptCfg)
     grid: GridCfg = field(default_factory=GridCfg)
     cartesian: CartesianCfg = field(default_factory=CartesianCfg)
-    #: G_exp's workspace via points are spread over the box of the start and goal gripper
-    #: positions widened by this, metres
+    #: G_exp's workspace via points are drawn uniformly in the box of the start and goal
+    #: gripper positions widened by this, metres
     via_margin: float = 0.3
-    #: candidates drawn uniformly in that box before M are picked by farthest-point sampling
-    via_candidates: int = 256
     #: std of the joint noise on the start of G_exp's problems j >= 1, rad (torso: a tenth, m)
     start_noise: float = 0.05
-    #: their goals are the task's goal pose moved by up to this (x, y, z), metres; z only upward
-    #: (pre-grasp poses above the goal), solved by IK with the goal's orientation
-    goal_offset: tuple[float, float, float] = (0.1, 0.1, 0.25)
+    #: heights above the goal of their pre-grasp waypoint (drawn uniformly), metres
+    pregrasp: tuple[float, float] = (0.15, 0.4)
+    #: share of the trajectory at which the pre-grasp waypoint is placed
+    pregrasp_time: float = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,46 +147,40 @@ def build_experience(
 
     Problem 0 is the task's own, solved by plain TrajOpt. TrajOpt's smoothness cost is convex,
     so from any initialisation it falls back to the same line wherever the observed map leaves
-    room; problems j >= 1 therefore vary three things: the start (joint noise, start_noise),
-    the goal (IK of the goal pose moved by up to goal_offset, same orientation; the task's
-    goal if IK fails) and a workspace via point that Guided TrajOpt passes the gripper through
-    at mid-trajectory (unmet if unreachable). Via points are spread by farthest-point sampling
-    over the box around the start and goal gripper positions widened by via_margin.
+    room; problems j >= 1 therefore start from the task's start with joint noise (start_noise)
+    and ask Guided TrajOpt to pass the gripper through a workspace via point at mid-trajectory
+    (uniform in the box around the start and goal gripper positions widened by via_margin)
+    and through a pre-grasp pose above the goal (goal orientation, height drawn from
+    pregrasp) at pregrasp_time, before the task's goal; unreachable targets stay unmet.
     """
     world = World(robot, problem.grid, cfg)
     guided = GuidedTrajOpt(robot, world.field, cfg.trajopt)
-    ik = CartesianPlanner(
-        world.kinematics,
-        world.field,
-        robot.lower,
-        robot.upper,
-        replace(cfg.cartesian, orientation_weight=1.0),
-    )
     goal_pose = world.pose(problem.goal)
     ends = np.vstack([world.pose(problem.start)[:3, 3], goal_pose[:3, 3]])
     lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
-    m = cfg.blind.experience_for(problem.task)
-    candidates = rng.uniform(lower, upper, size=(cfg.via_candidates, 3))
-    vias = farthest_points(candidates, m.n_trajectories * m.attempts_per_trajectory)
     noise = np.full(robot.dof, cfg.start_noise)
     noise[0] *= 0.1
-    reach = np.asarray(cfg.goal_offset)
+    n = cfg.trajopt.n_steps
 
     def plan(j: int, g: np.random.Generator) -> np.ndarray | None:
         if j == 0:
             result = world.trajopt.solve(problem.start, problem.goal)
             return result.trajectory if result.success else None
         start = np.clip(problem.start + g.normal(0.0, noise), robot.lower, robot.upper)
-        offset = g.uniform(-reach, reach)
-        offset[2] = abs(offset[2])
-        goal, err = ik.ik(problem.goal, goal_pose[:3, 3] + offset, goal_pose[:3, :3])
-        if err > cfg.cartesian.tolerance or ik.clearance(goal) < cfg.trajopt.safe_distance:
-            goal = problem.goal
-        target = PoseTarget(step=cfg.trajopt.n_steps // 2, position=vias[(j - 1) % len(vias)])
-        result = guided.solve(start, goal, [target])
+        above = goal_pose[:3, 3] + np.array([0.0, 0.0, g.uniform(*cfg.pregrasp)])
+        targets = [
+            PoseTarget(step=n // 2, position=g.uniform(lower, upper)),
+            PoseTarget(
+                step=round(cfg.pregrasp_time * n),
+                position=above,
+                rotation=goal_pose[:3, :3],
+                orientation_weight=1.0,
+            ),
+        ]
+        result = guided.solve(start, problem.goal, targets)
         return result.trajectory if result.success else None
 
-    return build_experience_graph(plan, world.ee_poses, m, rng)
+    return build_experience_graph(plan, world.ee_poses, cfg.blind.experience_for(problem.task), rng)
 
 
 class GuidedFollower:

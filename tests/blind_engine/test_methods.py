@@ -1,0 +1,139 @@
+"""Every method behind one interface, on real worlds: SAPIEN sensing, TrajOpt, exact checking."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from blind_engine.cartesian import CartesianPlanner
+from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.distance_field import DistanceField
+from blind_engine.experience_graph import TaskModel
+from blind_engine.kinematics import SphereKinematics
+from blind_engine.methods import (
+    METHOD_NAMES,
+    MethodCfg,
+    Problem,
+    build_experience,
+    make_method,
+)
+from blind_engine.occupancy import FREE, OccupancyGrid
+from sim_scenes.ground_truth import GroundTruth
+from sim_scenes.robot import planning_spec
+from sim_scenes.scene import custom_scene, make_scene
+from sim_scenes.scene_spec import Hazard, Scene, Solid, pose_matrix
+from sim_scenes.sensing import observe
+
+
+class TruthCritic:
+    """The paper's oracle in a few lines: a segment is bad if any motion along it touches a
+    solid (sensed or not), a hazard or the robot itself; accept when all is safe at the goal."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.truth, self.goal = GroundTruth(scene), scene.goal_q
+        self.reviews = 0
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        self.reviews += 1
+        labels = tuple(
+            not any(
+                self.truth.check_motion(a, b) for a, b in itertools.pairwise(candidate.segment(k))
+            )
+            for k in range(candidate.n_segments)
+        )
+        at_goal = np.max(np.abs(candidate.trajectory[-1] - self.goal)) < 1e-3
+        return Accept() if all(labels) and at_goal else Critique(labels)
+
+
+def hot_plate_scene() -> Scene:
+    """Box task's start and goal over a sensed table, an invisible hot zone on the direct way."""
+    box = make_scene("box", 0)
+    table = Solid("table", "box", (0.6, 0.8, 0.05), pose_matrix((0.85, 0.0, 0.5)))
+    hot = Hazard("hot", (0.25, 0.25, 0.25), pose_matrix((0.6, -0.3, 0.95)))
+    return custom_scene((table,), box.start_q, box.goal_q, hazards=(hot,), head=box.head)
+
+
+@pytest.fixture(scope="module")
+def hot_plate() -> tuple[Scene, Problem]:
+    scene = hot_plate_scene()
+    grid = observe(scene).to_grid()
+    robot = planning_spec(head=scene.head)
+    problem = Problem(scene.start_q, scene.goal_q, grid, "custom")
+    graph = build_experience(robot, problem, MethodCfg(), np.random.default_rng(0))
+    return scene, Problem(scene.start_q, scene.goal_q, grid, "custom", graph)
+
+
+def test_every_method_name_is_made_and_unknown_names_are_rejected() -> None:
+    robot = planning_spec()
+    assert [make_method(n, robot).name for n in METHOD_NAMES] == list(METHOD_NAMES)
+    with pytest.raises(ValueError, match="unknown method 'astar'"):
+        make_method("astar", robot)
+    with pytest.raises(ValueError, match="start must be a finite"):
+        Problem(
+            np.full(8, np.nan),
+            np.zeros(8),
+            OccupancyGrid(np.zeros(3), 0.1, np.zeros((1, 1, 1), np.uint8)),
+            "box",
+        )
+
+
+def test_cartesian_planner_reaches_waypoints_in_small_joint_steps() -> None:
+    robot = planning_spec()
+    grid = OccupancyGrid(np.zeros(3), 0.1, np.full((10, 10, 10), FREE, dtype=np.uint8))
+    kin = SphereKinematics(robot)
+    planner = CartesianPlanner(kin, DistanceField(grid), robot.lower, robot.upper)
+    box = make_scene("box", 0)
+    start, goal = box.start_q, box.goal_q
+    p0, p1 = kin.ee_pose(start)[0], kin.ee_pose(goal)[0]
+    via = 0.5 * (p0 + p1) + np.array([0.0, 0.0, 0.1])
+    model = TaskModel(
+        positions=np.vstack([p0, via, p1]),
+        rotations=None,
+        configs=np.vstack([start, np.full(8, np.nan), goal]),
+        times=None,
+        src=np.array([0, 1]),
+        dst=np.array([1, 2]),
+        features=np.zeros((2, 1)),
+        feature_names=("f",),
+        edge_length=np.ones(2),
+        length_weight=0.0,
+        start=0,
+        goal=2,
+    )
+    motion = planner.follow(model, (0, 1, 2), np.random.default_rng(0))
+    assert motion.targets_met == (True,)
+    mid = motion.segment_steps[0][1]
+    assert np.linalg.norm(motion.ee_positions[mid] - via) <= planner.cfg.tolerance
+    np.testing.assert_allclose(motion.trajectory[0], start)
+    np.testing.assert_allclose(motion.trajectory[-1], goal)
+    assert np.abs(np.diff(motion.trajectory, axis=0)).max() <= planner.cfg.interpolation_step + 1e-9
+    Candidate(1, motion.trajectory, motion.segment_steps, motion.ee_positions)
+
+
+@pytest.mark.slow
+def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate: tuple[Scene, Problem]) -> None:
+    scene, problem = hot_plate
+    robot = planning_spec(head=scene.head)
+    plain = make_method("trajopt", robot).run(problem, TruthCritic(scene), np.random.default_rng(0))
+    assert not plain.success and plain.teaching_effort is None
+    critic = TruthCritic(scene)
+    result = make_method("blind", robot).run(problem, critic, np.random.default_rng(0))
+    assert result.success, result.status
+    assert result.teaching_effort == critic.reviews <= 5
+    assert not any(GroundTruth(scene).check_trajectory(result.trajectory))
+    first = result.records[0]
+    assert first.labels is not None and not all(first.labels) and first.learning_time < 1.0
+
+
+@pytest.mark.slow
+def test_blind_is_accepted_on_the_box_task() -> None:
+    scene = make_scene("box", 0)
+    grid = observe(scene).to_grid()
+    robot = planning_spec(head=scene.head)
+    critic = TruthCritic(scene)
+    problem = Problem(scene.start_q, scene.goal_q, grid, "box")
+    result = make_method("blind", robot).run(problem, critic, np.random.default_rng(0))
+    assert result.success, f"{result.status}; labels {[r.labels for r in result.records]}"
+    assert result.teaching_effort <= MethodCfg().blind.budget
