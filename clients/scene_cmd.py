@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
 def show(args: argparse.Namespace) -> int:
     """Build the scene, observe it from the start configuration, write the PNG, say where."""
     from sim_scenes.pictures import draw_scene
-    from sim_scenes.scene import make_scene
+    from sim_scenes.scene import SceneError, make_scene
     from sim_scenes.sensing import observe
 
-    scene = make_scene(args.task, args.variation)
+    try:
+        scene = make_scene(args.task, args.variation)
+    except SceneError as err:
+        print(f"blind scene show: {err}", file=sys.stderr)
+        return 2
     observation = observe(scene)
     out = args.out or Path(f"scene-{args.task}-{args.variation}.png")
     path = draw_scene(scene, out, observation.to_grid())

@@ -79,6 +79,8 @@ class GroundTruth:
         n_robot = geoms.ngeoms
         links = [model.frames[g.parentFrame].name for g in geoms.geometryObjects]
         moving = [i for i, g in enumerate(geoms.geometryObjects) if g.parentJoint != 0]
+        fixed = [i for i in range(n_robot) if i not in moving]
+        base_pairs: list[tuple[int, int, Contact]] = []
         self._lever = self._lever_arms(geoms)
         pairs: list[tuple[int, int, Contact]] = []
         worlds = [(s.name, s.shape, s.size, s.pose, "solid") for s in scene.solids]
@@ -90,6 +92,7 @@ class GroundTruth:
                 )
             )
             pairs += [(i, index, Contact(links[i], name, kind)) for i in moving]
+            base_pairs += [(i, index, Contact(links[i], name, kind)) for i in fixed]
         allowed = {frozenset(p) for p in self.robot.self_collision_pairs}
         for a in range(n_robot):
             for b in range(a + 1, n_robot):
@@ -97,6 +100,7 @@ class GroundTruth:
                     pairs.append((a, b, Contact(links[a], links[b], "self")))
         for a, b, _ in pairs:
             geoms.addCollisionPair(pin.CollisionPair(a, b))
+        self._base_pairs = base_pairs
         self._geoms = geoms
         self._geom_data = pin.GeometryData(geoms)
         # a second data set for the AABB-tree broad phase, which answers "any contact?" ~4x faster
@@ -174,6 +178,25 @@ class GroundTruth:
     def is_free(self, q: np.ndarray) -> bool:
         """Whether configuration q touches nothing (no solid, hazard or self contact)."""
         return not pin.computeCollisions(self._model, self._data, self._broad, self._pin_q(q), True)
+
+    def base_contacts(self) -> list[Contact]:
+        """Contacts of the fixed base links with the world (left out of `check`: no motion of the
+        group can change them). A well-made scene has none."""
+        data = self._model.createData()
+        gdata = pin.GeometryData(self._geoms)
+        pin.updateGeometryPlacements(
+            self._model, data, self._geoms, gdata, pin.neutral(self._model)
+        )
+        out = []
+        for a, b, contact in self._base_pairs:
+            request, result = coal.CollisionRequest(), coal.CollisionResult()
+            shapes = self._geoms.geometryObjects
+            coal.collide(
+                shapes[a].geometry, gdata.oMg[a], shapes[b].geometry, gdata.oMg[b], request, result
+            )
+            if result.isCollision():
+                out.append(contact)
+        return out
 
     def motion_steps(self, q_a: np.ndarray, q_b: np.ndarray, max_step: float = MAX_STEP) -> int:
         """Number of intervals so no robot point moves more than `max_step` metres per interval."""

@@ -22,8 +22,11 @@ from scipy.spatial import ConvexHull
 
 from blind_engine.occupancy import OccupancyGrid
 from sim_scenes.robot import planning_spec
-from sim_scenes.scene_spec import Scene
+from sim_scenes.scene_spec import Scene, Solid
+from sim_scenes.sensing import camera_pose
 
+#: solids entirely above this height are outlined (dotted), not filled, in the top view, metres
+OVERHEAD = 1.3
 #: the two views: (name, horizontal axis, vertical axis)
 VIEWS: tuple[tuple[str, int, int], ...] = (("side (x-z)", 0, 2), ("top (x-y)", 0, 1))
 _AXIS_NAMES = "xyz"
@@ -56,13 +59,20 @@ def arm_points(scene: Scene, q: np.ndarray) -> np.ndarray:
     return np.array([*joints, tip])
 
 
+def _top(solid: Solid) -> float:
+    """Height of a solid's highest point, so the top view stacks solids from low to high."""
+    return float(corners(solid.half_extents(), solid.pose, solid.shape == "cylinder")[:, 2].max())
+
+
 def _draw_view(
     ax: Axes, scene: Scene, grid: OccupancyGrid | None, h: int, v: int, title: str
 ) -> None:
-    for solid in scene.solids:
+    for solid in sorted(scene.solids, key=lambda s: _top(s) if v == 1 else 0.0):
         points = corners(solid.half_extents(), solid.pose, solid.shape == "cylinder")
         colour = solid.colour
-        if solid.sensed:
+        if v == 1 and points[:, 2].min() > OVERHEAD:
+            style = dict(fill=False, edgecolor=colour, linewidth=1.2, linestyle=":")
+        elif solid.sensed:
             style = dict(facecolor=(*colour, 0.35), edgecolor=colour, linewidth=0.8)
         else:
             style = dict(
@@ -110,6 +120,15 @@ def _draw_view(
             arrowprops=dict(arrowstyle="->", color=colour, linewidth=1.5),
         )
         ax.plot(tip[h], tip[v], "*", color=colour, markersize=11, label=f"gripper at {label}")
+    camera = camera_pose(scene, scene.start_q)
+    look = camera[:3, 0] * 0.25
+    ax.annotate(
+        "",
+        xy=(camera[h, 3] + look[h], camera[v, 3] + look[v]),
+        xytext=(camera[h, 3], camera[v, 3]),
+        arrowprops=dict(arrowstyle="->", color="tab:purple", linewidth=1.5),
+    )
+    ax.plot(camera[h, 3], camera[v, 3], "s", color="tab:purple", markersize=6, label="camera")
     ax.set_title(title)
     ax.set_xlabel(f"{_AXIS_NAMES[h]} (m)")
     ax.set_ylabel(f"{_AXIS_NAMES[v]} (m)")
@@ -129,7 +148,8 @@ def draw_scene(scene: Scene, path: Path, grid: OccupancyGrid | None = None) -> P
     hazards = ", ".join(h.name for h in scene.hazards) or "none"
     fig.suptitle(
         f"{scene.task}, variation {scene.variation}: filled = sensed, hatched = unsensed "
-        f"({unsensed}); orange = hazard ({hazards}); dots = observed occupied voxels",
+        f"({unsensed}); orange = hazard ({hazards}); dots = observed occupied voxels; "
+        f"top view: dotted = overhead (above {OVERHEAD} m)",
         fontsize=9,
     )
     fig.tight_layout()

@@ -109,3 +109,10 @@ def test_self_collision_is_reported() -> None:
 def test_bad_configuration_is_refused() -> None:
     with pytest.raises(ValueError, match="finite joint values"):
         _truth().check(np.zeros(7))
+
+
+def test_a_wall_through_the_fixed_base_is_reported_apart() -> None:
+    wall = Solid("wall", "box", (0.05, 2.0, 0.2), pose_matrix((0.2, 0.0, 0.1)))
+    truth = _truth([wall])
+    assert [c.link for c in truth.base_contacts()] == ["base_link"]
+    assert truth.check(REACH) == []

@@ -98,6 +98,7 @@ def test_every_variation_has_a_free_start_and_goal_at_its_poses(task: str) -> No
     for variation in range(N_VARIATIONS):
         scene = make_scene(task, variation)
         truth = GroundTruth(scene)
+        assert truth.base_contacts() == []  # so leaving the fixed base out of contacts is moot
         for q, pose in ((scene.start_q, scene.start_pose), (scene.goal_q, scene.goal_pose)):
             assert truth.check(q) == []
             assert np.all(q >= truth.robot.lower) and np.all(q <= truth.robot.upper)
