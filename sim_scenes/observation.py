@@ -91,15 +91,24 @@ class Observation:
         states = np.full(tuple(shape), UNKNOWN, dtype=np.uint8)
         tree = self.tree()
         threshold = tree.getOccupancyThres()
-        for leaf in tree.begin_leafs():
-            size = leaf.getSize()
-            first = np.rint((np.asarray(leaf.getCoordinate()) - size / 2) / res) - low
-            lo = np.clip(first, 0, shape).astype(np.int64)
-            hi = np.clip(first + round(size / res), 0, shape).astype(np.int64)
-            if np.any(hi <= lo):
-                continue
-            state = OCCUPIED if leaf.getOccupancy() > threshold else FREE
-            states[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = state
+        leaves = [
+            (*leaf.getCoordinate(), leaf.getSize(), leaf.getOccupancy())
+            for leaf in tree.begin_leafs()
+        ]
+        table = np.array(leaves, dtype=float).reshape(-1, 5)
+        cells = np.rint((table[:, :3] - table[:, 3:4] / 2) / res).astype(np.int64) - low.astype(
+            np.int64
+        )
+        widths = np.rint(table[:, 3] / res).astype(np.int64)
+        values = np.where(table[:, 4] > threshold, OCCUPIED, FREE).astype(np.uint8)
+        # most leaves are single voxels: write those at once, loop over the merged (pruned) ones
+        single = (widths == 1) & np.all((cells >= 0) & (cells < shape), axis=1)
+        states[tuple(cells[single].T)] = values[single]
+        merged = widths > 1
+        for first, width, value in zip(cells[merged], widths[merged], values[merged], strict=True):
+            lo, hi = np.clip(first, 0, shape), np.clip(first + width, 0, shape)
+            if np.all(hi > lo):
+                states[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = value
         return OccupancyGrid(origin=low * res, resolution=res, states=states)
 
     def to_coal(self) -> coal.OcTree:

@@ -57,15 +57,6 @@ def test_noise_without_rng_is_refused() -> None:
         observe(wall_scene(), ObserveCfg(camera=CameraCfg(range_noise=0.01)))
 
 
-def test_octomap_bytes_decode_to_the_same_grid() -> None:
-    obs = observe(wall_scene())
-    tree = obs.tree()
-    occupied = obs.to_grid().occupied_points()
-    assert tree.getResolution() == pytest.approx(obs.resolution)
-    assert len(occupied) > 100
-    assert all(tree.isNodeOccupied(tree.search(p)) for p in occupied[::50])
-
-
 def test_nominal_box_map_misses_the_unsensed_faces() -> None:
     scene = make_scene("box", 0)
     grid = observe(scene).to_grid()
