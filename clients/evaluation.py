@@ -12,15 +12,16 @@ import os
 import time
 import traceback
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from blind_engine.blind import BlindCfg, IterationRecord
 from blind_engine.critique import Accept, Candidate, Critique
@@ -29,6 +30,7 @@ from blind_engine.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
 from blind_engine.methods import (
     METHOD_NAMES,
     LoopMethod,
+    Method,
     MethodCfg,
     Problem,
     build_experience,
@@ -45,6 +47,8 @@ from sim_scenes.sensing import observe
 #: file names inside the output directory
 RECORDS_FILE = "episodes.jsonl"
 ERRORS_FILE = "errors.jsonl"
+EXPERIENCE_DIR = "experience"
+EXPERIENCE_LOG = "experience.jsonl"
 
 
 def _name_key(name: str) -> int:
@@ -206,20 +210,49 @@ def prepare_world(task: str, variation: int) -> PreparedWorld:
     )
 
 
-@lru_cache(maxsize=4)
-def prepare_experience(
-    task: str, variation: int, seed: int, cfg: MethodCfg
-) -> tuple[ExperienceGraph, float]:
-    """G_exp of a world (Algorithm 1, line 2) from the world's own seed, and the seconds it took.
+def uses_experience(method: Method) -> bool:
+    """Whether a method plans on the experience graph (the others ignore it)."""
+    return isinstance(method, LoopMethod) and method.model == "graph"
 
-    Shared by every graph method and run on the world, as Algorithm 1 allows reuse of G_exp in
-    the same world; the world seed makes it the same in every worker.
+
+def experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
+    """Where the evaluation keeps the G_exp of a world (named by its base seed)."""
+    return cfg.out / EXPERIENCE_DIR / f"{task}_v{variation}_s{cfg.seed}.npz"
+
+
+def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str, Any]:
+    """Plan G_exp of a world (Algorithm 1, line 2) from the world's own seed and save it.
+
+    Every graph method and run on the world reuses it, as Algorithm 1 allows reuse of G_exp in
+    the same world; the file makes it the same in every worker and on resume.
     """
+    task, variation = world_key
     world = prepare_world(task, variation)
+    seed = world_seed(cfg.seed, task, variation)
     start = time.perf_counter()
     problem = Problem(world.scene.start_q, world.scene.goal_q, world.grid, task)
-    graph = build_experience(world.robot, problem, cfg, np.random.default_rng(seed))
-    return graph, time.perf_counter() - start
+    graph = build_experience(world.robot, problem, method_cfg(cfg), np.random.default_rng(seed))
+    build_time = time.perf_counter() - start
+    path = experience_path(cfg, task, variation)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(f".{os.getpid()}.part")
+    partial.write_bytes(graph.to_npz_bytes())
+    partial.replace(path)
+    return {
+        "task": task,
+        "variation": variation,
+        "seed": seed,
+        "build_time": build_time,
+        "world_time": world.prepare_time,
+        "nodes": len(graph.configs),
+        "trajectories": len(graph.trajectories),
+    }
+
+
+@lru_cache(maxsize=4)
+def load_experience(path: Path) -> ExperienceGraph:
+    """A saved G_exp, read once per worker process."""
+    return ExperienceGraph.from_npz_bytes(path.read_bytes())
 
 
 class VerdictLog:
@@ -297,11 +330,13 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     prepare_time = world.prepare_time if prepare_world.cache_info().misses > misses else 0.0
     method = make_method(episode.method, world.robot, mcfg)
     graph = None
-    if isinstance(method, LoopMethod) and method.model == "graph":
-        misses = prepare_experience.cache_info().misses
-        seed = world_seed(cfg.seed, episode.task, episode.variation)
-        graph, build_time = prepare_experience(episode.task, episode.variation, seed, mcfg)
-        prepare_time += build_time if prepare_experience.cache_info().misses > misses else 0.0
+    if uses_experience(method):
+        start = time.perf_counter()
+        path = experience_path(cfg, episode.task, episode.variation)
+        if not path.exists():
+            build_experience_file((episode.task, episode.variation), cfg)
+        graph = load_experience(path)
+        prepare_time += time.perf_counter() - start
     scene = world.scene
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
     problem = Problem(scene.start_q, scene.goal_q, world.grid, episode.task, graph)
@@ -333,41 +368,65 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     return record
 
 
-def _attempt(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
-    """Run one episode in a worker; a crash becomes an error entry, logged and retried on resume."""
+def _attempt(job: Callable[[Any, EvalCfg], dict], item: Any, cfg: EvalCfg) -> dict[str, Any]:
+    """Run one job in a worker; a crash becomes an error entry, logged and retried on resume."""
     try:
-        return {"record": run_episode(episode, cfg)}
+        return {"done": job(item, cfg)}
     except Exception as err:
         return {
             "error": {
-                "task": episode.task,
-                "method": episode.method,
-                "variation": episode.variation,
-                "run": episode.run,
-                "seed": episode.seed,
+                "job": job.__name__,
+                "item": asdict(item) if isinstance(item, Episode) else list(item),
                 "error": f"{type(err).__name__}: {err}",
                 "traceback": traceback.format_exc(),
             }
         }
 
 
-def _execute(todo: Sequence[Episode], cfg: EvalCfg) -> Iterator[dict[str, Any]]:
-    """Outcomes of the episodes as they finish, from cfg.workers processes (or this one)."""
-    if cfg.workers == 1 or len(todo) == 1:
-        for episode in todo:
-            yield _attempt(episode, cfg)
+def _execute(
+    job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
+) -> Iterator[dict[str, Any]]:
+    """Outcomes of job(item, cfg) as they finish, from cfg.workers processes (or this one)."""
+    if cfg.workers == 1 or len(items) == 1:
+        for item in items:
+            yield _attempt(job, item, cfg)
         return
     pool = ProcessPoolExecutor(
-        max_workers=min(cfg.workers, len(todo)), mp_context=get_context("spawn")
+        max_workers=min(cfg.workers, len(items)), mp_context=get_context("spawn")
     )
     try:
-        pending = {pool.submit(_attempt, episode, cfg) for episode in todo}
+        pending = {pool.submit(_attempt, job, item, cfg) for item in items}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
                 yield future.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_jobs(
+    job: Callable[[Any, EvalCfg], dict],
+    items: Sequence[Any],
+    cfg: EvalCfg,
+    log: Path,
+    bar: tqdm,
+) -> list[dict]:
+    """Run the jobs, appending each result to `log` as it finishes; return the error entries."""
+    errors: list[dict] = []
+    with open(log, "a") as f:
+        for outcome in _execute(job, items, cfg):
+            if "done" in outcome:
+                f.write(json.dumps(outcome["done"]) + "\n")
+                f.flush()
+            else:
+                errors.append(outcome["error"])
+                with open(cfg.out / ERRORS_FILE, "a") as err_file:
+                    err_file.write(json.dumps(outcome["error"]) + "\n")
+                bar.write(
+                    f"{job.__name__}{outcome['error']['item']} raised: {outcome['error']['error']}"
+                )
+            bar.update()
+    return errors
 
 
 @dataclass(frozen=True)
@@ -387,9 +446,11 @@ class EvalResult:
 
 
 def run_evaluation(cfg: EvalCfg) -> EvalResult:
-    """Run the episodes of cfg not yet in its records, then write the report from all of them."""
-    from tqdm import tqdm
+    """Run the episodes of cfg not yet in its records, then write the report from all of them.
 
+    First the experience graphs of the worlds that graph methods still need are planned, one
+    world per worker, so that no two workers plan the same one.
+    """
     from clients.eval_report import write_report
 
     start = time.perf_counter()
@@ -398,29 +459,19 @@ def run_evaluation(cfg: EvalCfg) -> EvalResult:
     path = cfg.out / RECORDS_FILE
     done = load_records(path, planned, cfg)
     todo = [e for e in planned if e.key not in done]
-    errors: list[dict] = []
-    with (
-        open(path, "a") as records_file,
-        tqdm(
-            total=len(planned),
-            initial=len(planned) - len(todo),
-            unit="episode",
-            disable=not cfg.progress,
-            dynamic_ncols=True,
-        ) as bar,
-    ):
-        for outcome in _execute(todo, cfg):
-            if "record" in outcome:
-                rec = outcome["record"]
-                done[(rec["task"], rec["method"], rec["variation"], rec["run"])] = rec
-                records_file.write(json.dumps(rec) + "\n")
-                records_file.flush()
-            else:
-                errors.append(outcome["error"])
-                with open(cfg.out / ERRORS_FILE, "a") as f:
-                    f.write(json.dumps(outcome["error"]) + "\n")
-                bar.write(f"episode failed to run: {outcome['error']['error']}")
-            bar.update()
+    graph_methods = [m for m in cfg.methods if uses_experience(make_method(m, planning_spec()))]
+    worlds = sorted(
+        {(e.task, e.variation) for e in todo if e.method in graph_methods},
+        key=lambda w: (cfg.tasks.index(w[0]), w[1]),
+    )
+    worlds = [w for w in worlds if not experience_path(cfg, *w).exists()]
+    bars = {"disable": not cfg.progress, "dynamic_ncols": True}
+    with tqdm(total=len(worlds), unit="G_exp", desc="experience graphs", **bars) as bar:
+        errors = _run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar)
+    initial = len(planned) - len(todo)
+    with tqdm(total=len(planned), initial=initial, unit="episode", desc="episodes", **bars) as bar:
+        errors += _run_jobs(run_episode, todo, cfg, path, bar)
+    done = load_records(path, planned, cfg)
     records = tuple(done[e.key] for e in planned if e.key in done)
     summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
     return EvalResult(records, summary, tuple(errors), len(todo), time.perf_counter() - start)

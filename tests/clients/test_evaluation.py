@@ -127,7 +127,8 @@ TINY = {"tasks": ("box",), "methods": ("blind", "trajopt"), "variations": (0,), 
 TINY |= {"budget": 2, "progress": False}
 ARTEFACTS = ("summary.json", "table1.md", "table2.md", "diagnostics.md", "episodes.csv")
 ARTEFACTS += ("summary.csv",)
-ARTEFACTS += ("effort_success.png", "reward_box.png", "episodes.jsonl")
+ARTEFACTS += ("effort_success.png", "reward_box.png", "episodes.jsonl", "experience.jsonl")
+ARTEFACTS += ("experience/box_v0_s0.npz",)
 
 
 @pytest.fixture(scope="module")
