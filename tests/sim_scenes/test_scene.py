@@ -150,3 +150,16 @@ def test_bad_descriptions_are_refused_with_the_culprit() -> None:
         Solid("flat", "box", (1.0, 0.0, 1.0), pose_matrix((0, 0, 0)))
     with pytest.raises(SceneError, match="variation must be >= 0"):
         vary(task_spec("box"), -1)
+
+
+@pytest.mark.slow
+def test_stove_hot_zone_lies_across_the_straight_motion_from_rack_to_sink() -> None:
+    crossing = []
+    for variation in range(N_VARIATIONS):
+        scene = make_scene("stove", variation)
+        hot = GroundTruth.of_world((), scene.hazards, scene.head)
+        assert hot.check(scene.start_q) == [] and hot.check(scene.goal_q) == []
+        line = [scene.start_q + s * (scene.goal_q - scene.start_q) for s in np.linspace(0, 1, 101)]
+        if any(c.kind == "hazard" for q in line for c in hot.check(q)):
+            crossing.append(variation)
+    assert 0 in crossing and len(crossing) >= 0.9 * N_VARIATIONS  # 19 of 20 when measured
