@@ -133,6 +133,7 @@ class TrajectoryConstraints:
         centres = batch.centres[:, self._moving]
         step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
+        moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
         relaxed = self._env_req < self.cfg.safe_distance
         return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
 
@@ -158,13 +159,18 @@ class TrajectoryConstraints:
         t2 = time.perf_counter()
         self.times["fk"] += t1 - t0
         self.times["distance"] += t2 - t1
-        # l1 over segments of the largest violation in each (one slack per segment in the QP)
-        per_segment = np.zeros(c.n_steps)
-        np.maximum.at(per_segment, self._seg, np.maximum(env_req - env, 0.0).max(axis=1))
+        # l1 over (segment, link) groups of the largest violation in each: one slack per group
+        groups = len(self._moving_links) + 1
+        per_group = np.zeros((c.n_steps, groups))
+        np.maximum.at(
+            per_group,
+            (self._seg[:, None], self._moving_link_of[None, :]),
+            np.maximum(env_req - env, 0.0),
+        )
         slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_segment, self._seg[contacts.config], slf)
+        np.maximum.at(per_group, (self._seg[contacts.config], groups - 1), slf)
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
-        worst = max(per_segment.max(), step.max())
+        worst = max(per_group.max(), step.max())
         return Evaluation(
             batch,
             env,
@@ -172,7 +178,7 @@ class TrajectoryConstraints:
             env_req,
             contacts,
             self_req,
-            float(per_segment.sum()),
+            float(per_group.sum()),
             float(step.sum()),
             worst,
         )
@@ -193,8 +199,11 @@ class TrajectoryConstraints:
         sc = SelfContacts(*(a[keep] for a in _fields(sc)))
         self_rows = self.self_collision.rows(ev.batch, sc)
         self.times["fk"] += time.perf_counter() - t0
+        groups = len(self._moving_links) + 1
         rows = self._distance_rows(
             np.concatenate([m, sc.config]),
+            np.concatenate([self._moving_link_of[k], np.full(len(sc.config), groups - 1)]),
+            groups,
             np.concatenate([env_rows, self_rows]),
             np.concatenate([ev.env[m, k], sc.value]),
             np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
@@ -206,14 +215,17 @@ class TrajectoryConstraints:
     def _distance_rows(
         self,
         m: np.ndarray,
+        group: np.ndarray,
+        groups: int,
         grad: np.ndarray,
         value: np.ndarray,
         required: np.ndarray,
         configs: np.ndarray,
         mu: float,
     ) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s_seg(m) >= required, one row per (configuration m)
-        pair; the rows of a segment share one slack, which keeps the multistage blocks small."""
+        """value + grad . (q(m) - q0(m)) + s >= required, one row per contact; the rows of one
+        segment and link (self contacts: one segment) share a slack, which keeps PIQP's
+        multistage blocks small (one slack per row is ~3x slower)."""
         seg, alpha = self._seg[m], self._alpha[m][:, None]
         coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
         n = len(m)
@@ -223,9 +235,9 @@ class TrajectoryConstraints:
             coef=coef,
             lower=lower,
             upper=np.full(n, np.inf),
-            slack=seg,
+            slack=seg * groups + group,
             sign=np.ones(n),
-            weight=np.full(self.cfg.n_steps, mu),
+            weight=np.full(self.cfg.n_steps * groups, mu),
         )
 
     def _step_rows(self, mu: float) -> PenaltyRows:
