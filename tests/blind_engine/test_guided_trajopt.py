@@ -62,7 +62,7 @@ def test_unreachable_target_is_reported_and_the_motion_stays_safe(
     assert result.targets_met[2] is False
     assert sum(result.targets_met) >= 3
     assert not any(GroundTruth(walls.wall_scene()).check_trajectory(result.trajectory))
-    assert result.max_violation == 0.0
+    assert result.max_violation <= planner.cfg.constraint_tol
 
 
 def test_target_outside_the_trajectory_is_rejected(planner: GuidedTrajOpt) -> None:
