@@ -2,9 +2,10 @@
 
 Cells are cubes of `resolution` over the end effector's start and goal positions widened by
 `margin`, minus cells whose centre is within `clearance` of an observed obstacle. Cells are
-26-connected, and an edge u -> v is kept only if v is strictly nearer the goal than u along
-the grid (Dijkstra distance over the 26-connected free cells), so the model is a DAG in which
-every cell reaches the goal and paths can still bend around observed obstacles.
+26-connected, and an edge u -> v is kept only if it brings the goal nearer along the grid
+(Dijkstra distance over the 26-connected free cells) by at least `progress` times its length,
+so the model is a DAG in which every cell reaches the goal (its Dijkstra predecessor makes
+full progress) and paths can still bend around observed obstacles.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ class GridCfg:
     margin: float = 0.3
     #: cells whose centre is closer than this to an observed obstacle are left out, metres
     clearance: float = 0.05
+    #: an edge must bring the goal at least this share of its length nearer; 0.5 keeps paths
+    #: within twice the grid distance (shorter chains: faster DP, fewer wandering paths)
+    progress: float = 0.5
 
 
 _OFFSETS = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)])
@@ -85,7 +89,7 @@ def grid_task_model(
         shape=(m + 1, m + 1),
     )
     dist = dijkstra(links, directed=True, indices=m)[:m]
-    down = (dist[v] < dist[u]) & np.isfinite(dist[u])
+    down = (dist[u] - dist[v] >= cfg.progress * step) & np.isfinite(dist[u])
     src = np.concatenate([u[down], near_goal, np.full(len(near_start), m)])
     dst = np.concatenate([v[down], np.full(len(near_goal), m + 1), near_start])
     positions = np.vstack([centres, p_start, p_goal])

@@ -69,10 +69,12 @@ class MethodCfg:
     #: G_exp's workspace via points are drawn uniformly in the box of the start and goal
     #: gripper positions widened by this, metres
     via_margin: float = 0.3
-    #: std of the joint noise on the start of G_exp's problems j >= 1, rad (torso: a tenth, m)
+    #: std of the arm joints' noise on the start of G_exp's problems j >= 1, rad
     start_noise: float = 0.05
+    #: std of the torso's noise on that start, m (a raised torso lifts the whole arm)
+    torso_noise: float = 0.005
     #: heights above the goal of their pre-grasp waypoint (drawn uniformly), metres
-    pregrasp: tuple[float, float] = (0.15, 0.4)
+    pregrasp: tuple[float, float] = (0.1, 0.3)
     #: share of the trajectory at which the pre-grasp waypoint is placed
     pregrasp_time: float = 0.8
 
@@ -147,7 +149,8 @@ def build_experience(
 
     Problem 0 is the task's own, solved by plain TrajOpt. TrajOpt's smoothness cost is convex,
     so from any initialisation it falls back to the same line wherever the observed map leaves
-    room; problems j >= 1 therefore start from the task's start with joint noise (start_noise)
+    room; problems j >= 1 therefore start from the task's start with joint noise (start_noise,
+    torso_noise)
     and ask Guided TrajOpt to pass the gripper through a workspace via point at mid-trajectory
     (uniform in the box around the start and goal gripper positions widened by via_margin)
     and through a pre-grasp pose above the goal (goal orientation, height drawn from
@@ -159,7 +162,7 @@ def build_experience(
     ends = np.vstack([world.pose(problem.start)[:3, 3], goal_pose[:3, 3]])
     lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
     noise = np.full(robot.dof, cfg.start_noise)
-    noise[0] *= 0.1
+    noise[0] = cfg.torso_noise
     n = cfg.trajopt.n_steps
 
     def plan(j: int, g: np.random.Generator) -> np.ndarray | None:
