@@ -190,7 +190,7 @@ class TrajectoryConstraints:
         t0 = time.perf_counter()
         inner = np.zeros(len(configs), dtype=bool)
         inner[1:-1] = True
-        m, k = np.nonzero((ev.env < ev.env_req + c.margin) & inner[:, None])
+        m, k = self._closest_rows(ev, inner)
         normal = ev.env_grad[m, k]
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
         env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
@@ -211,6 +211,20 @@ class TrajectoryConstraints:
             mu,
         )
         return [rows, self._step_rows(mu)]
+
+    def _closest_rows(self, ev: Evaluation, inner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(configuration, moving sphere) pairs to linearise: within the margin of their required
+        distance, and among the `rows_per_link` with the least slack of their link there."""
+        slack = ev.env - ev.env_req
+        m, k = np.nonzero((slack < self.cfg.margin) & inner[:, None])
+        link = self._moving_link_of[k]
+        order = np.lexsort((slack[m, k], link, m))
+        m, k, link = m[order], k[order], link[order]
+        first = np.ones(len(m), dtype=bool)
+        first[1:] = (m[1:] != m[:-1]) | (link[1:] != link[:-1])
+        start = np.maximum.accumulate(np.where(first, np.arange(len(m)), 0))
+        keep = np.arange(len(m)) - start < self.cfg.rows_per_link
+        return m[keep], k[keep]
 
     def _distance_rows(
         self,

@@ -37,6 +37,8 @@ class TrajOptCfg:
     self_distance: float = 0.01
     #: pairs closer than the required distance plus this margin are linearised, metres
     margin: float = 0.05
+    #: at most this many of them per link and configuration (the closest), for smaller QPs
+    rows_per_link: int = 3
     #: interpolated configurations checked between consecutive waypoints
     substeps: int = 2
     #: largest step of any joint between consecutive waypoints, rad (m for the torso)

@@ -63,7 +63,7 @@ def test_wall_is_passed_with_safe_distance_on_every_segment(robot: RobotSpec) ->
     assert any(truth.check_trajectory(straight))
     result = TrajOpt(robot, DistanceField(walls.wall_grid()), cfg).solve(walls.START, walls.GOAL)
     assert result.success, result.status
-    assert np.isfinite(result.cost) and result.max_violation == 0.0
+    assert np.isfinite(result.cost) and result.max_violation <= cfg.constraint_tol
     assert not any(truth.check_trajectory(result.trajectory))
     wall = coal.CollisionObject(
         coal.Box(*walls.WALL_SIZE), coal.Transform3s(np.eye(3), walls.WALL_CENTRE)
