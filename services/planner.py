@@ -47,6 +47,7 @@ from services.zenoh_config import (
     query,
     reply_with,
     stop_on_signals,
+    wait_for_signal,
 )
 
 if TYPE_CHECKING:
@@ -418,7 +419,7 @@ def run(args: argparse.Namespace) -> int:
         handles = service.declare()
         token = session.liveliness().declare_token(keys.alive("planner", args.id))
         print("ready", flush=True)
-        stop.wait()
+        wait_for_signal(stop)
         token.undeclare()
         service.shutdown()
         for handle in handles:

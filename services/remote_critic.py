@@ -82,12 +82,19 @@ class RemoteCritic:
         i = self.info
         payload = encode(
             CandidateMsg(
-                session=i.session, world=i.world, critic=i.critic, planner=i.planner,
-                method=i.method, iteration=candidate.iteration, budget=i.budget,
-                joint_names=i.joint_names, trajectory=candidate.trajectory,
-                segment_steps=candidate.segment_steps, ee_positions=candidate.ee_positions,
+                session=i.session,
+                world=i.world,
+                critic=i.critic,
+                planner=i.planner,
+                method=i.method,
+                iteration=candidate.iteration,
+                budget=i.budget,
+                joint_names=i.joint_names,
+                trajectory=candidate.trajectory,
+                segment_steps=candidate.segment_steps,
+                ee_positions=candidate.ee_positions,
             )
-        )  # fmt: skip
+        )
         with self._lock:
             self._awaiting = (candidate.iteration, candidate.n_segments)
             self._answer = None

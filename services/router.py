@@ -9,7 +9,14 @@ from __future__ import annotations
 import argparse
 import logging
 
-from services.zenoh_config import Keys, add_zenoh_args, cfg_from_args, open_session, stop_on_signals
+from services.zenoh_config import (
+    Keys,
+    add_zenoh_args,
+    cfg_from_args,
+    open_session,
+    stop_on_signals,
+    wait_for_signal,
+)
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
         token = session.liveliness().declare_token(Keys(cfg.prefix).alive("router", args.id))
         log.info("routing on %s", ", ".join(cfg.listen) or "the configured endpoints")
         print("ready", flush=True)
-        stop.wait()
+        wait_for_signal(stop)
         token.undeclare()
     return 0

@@ -33,6 +33,7 @@ from services.zenoh_config import (
     open_session,
     reply_with,
     stop_on_signals,
+    wait_for_signal,
 )
 
 if TYPE_CHECKING:
@@ -250,7 +251,7 @@ def run(args: argparse.Namespace) -> int:
         token = session.liveliness().declare_token(keys.alive("world", args.id))
         session.put(keys.world(args.id, "observation"), service.observation)
         print("ready", flush=True)
-        stop.wait()
+        wait_for_signal(stop)
         token.undeclare()
         for queryable in queryables:
             queryable.undeclare()

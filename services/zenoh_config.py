@@ -160,11 +160,23 @@ def open_session(cfg: ZenohCfg) -> Iterator[zenoh.Session]:
     """A zenoh session that is closed however the block ends (an open one hangs exit)."""
     import zenoh
 
-    session = zenoh.open(build_config(cfg))
+    # zenoh's threads inherit this mask, so SIGINT and SIGTERM go to the Python main thread
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        session = zenoh.open(build_config(cfg))
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     try:
         yield session
     finally:
         session.close()
+
+
+def wait_for_signal(stop: threading.Event) -> None:
+    """Block until stop is set, waking twice a second: a signal that the kernel hands to another
+    thread only runs its Python handler once the main thread runs bytecode again."""
+    while not stop.wait(0.5):
+        pass
 
 
 def stop_on_signals() -> threading.Event:
@@ -196,7 +208,11 @@ def alive(session: zenoh.Session, keys: Keys, role: str, ident: str, timeout: fl
 
 
 def die_with_parent() -> None:
-    """Ask Linux to SIGTERM this process when its parent dies (no orphans); no-op elsewhere."""
+    """Ask Linux to SIGTERM this process when its parent dies (no orphans); no-op elsewhere.
+
+    Also unblocks SIGINT and SIGTERM, which a child started from a zenoh thread inherits blocked.
+    """
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     if sys.platform == "linux":
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
