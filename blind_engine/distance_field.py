@@ -46,7 +46,13 @@ class DistanceField:
         self.first_centre = grid.origin + (0.5 - pad) * res
         self.shape = occupied.shape
         self._upper = self.first_centre + (np.array(self.shape) - 1) * res
-        self.values, self._nearest = _signed_distance(occupied, res)
+        self.values, nearest = _signed_distance(occupied, res)
+        self._values_flat = self.values.reshape(-1)
+        self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
+        #: centre of the nearest voxel of the other kind, per voxel (flat); None if one kind only
+        self._nearest = None
+        if nearest is not None:
+            self._nearest = self.first_centre + nearest.reshape(3, -1).T * res
         #: lower bound of the distance at the border of the padded grid, metres
         if self._nearest is None:  # one kind only: FAR everywhere (or -FAR)
             self.padding = float(self.values.flat[0])
@@ -101,15 +107,16 @@ class DistanceField:
         res, h = self.resolution, 0.5 * self.resolution
         u = (p - self.first_centre) / res
         own = np.minimum(np.maximum(np.rint(u).astype(np.int64), 0), n - 1)
-        inside = self.values[own[:, 0], own[:, 1], own[:, 2]] < 0
+        inside = self._values_flat[own @ self._strides] < 0
         base = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), np.maximum(n - 2, 0))
+        flat_base = base @ self._strides
         best = np.full(len(p), np.inf)
         closest = np.zeros_like(p)
         for corner in itertools.product((0, 1), repeat=3):
-            c = np.minimum(base + corner, n - 1)
-            same = (self.values[c[:, 0], c[:, 1], c[:, 2]] < 0) == inside
-            box = np.where(same[:, None], self._nearest[:, c[:, 0], c[:, 1], c[:, 2]].T, c)
-            centre = self.first_centre + box * res
+            flat = flat_base + int(np.dot(corner, self._strides))
+            same = (self._values_flat[flat] < 0) == inside
+            own_centre = self.first_centre + (base + corner) * res
+            centre = np.where(same[:, None], self._nearest[flat], own_centre)
             point = np.minimum(np.maximum(p, centre - h), centre + h)
             gap = p - point
             d = np.einsum("ka,ka->k", gap, gap)
