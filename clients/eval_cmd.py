@@ -121,13 +121,26 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"blind eval: {err}", file=sys.stderr)
         return 2
+    for task, by_method in result.summary.items():
+        for method, stats in by_method.items():
+            effort, length = stats["teaching_effort"], stats["path_length"]
+            print(
+                f"{task:8} {method:16} episodes {stats['episodes']:4}  "
+                f"success {stats['success_rate']:.2f}  "
+                f"effort {'n/a' if effort is None else f'{effort:.2f}'}  "
+                f"path {'n/a' if length is None else f'{length:.2f}'}"
+            )
     print(
         f"{len(result.records)} episodes ({result.ran} run now) in {result.wall_time:.1f} s; "
         f"tables in {cfg.out}/table1.md and {cfg.out}/table2.md"
     )
     if result.errors:
+        skipped = (
+            f", {result.skipped} episodes skipped for want of a G_exp" if result.skipped else ""
+        )
         print(
-            f"{len(result.errors)} episodes raised (see {cfg.out}/errors.jsonl); rerun to retry",
+            f"{len(result.errors)} jobs raised{skipped} (see {cfg.out}/errors.jsonl); "
+            "rerun to retry",
             file=sys.stderr,
         )
         return 1

@@ -431,16 +431,19 @@ def _run_jobs(
 
 @dataclass(frozen=True)
 class EvalResult:
-    """What an evaluation produced: its records, the summary, and the episodes that crashed."""
+    """What an evaluation produced: its records, the summary, and the jobs that crashed."""
 
     #: one record per finished episode of the plan, in plan order
     records: tuple[dict, ...]
     #: `{task: {method: {"episodes", "teaching_effort", "success_rate", "path_length"}}}`
     summary: dict
-    #: error entries of episodes that raised (also in errors.jsonl); rerun to retry them
+    #: error entries of G_exp builds and episodes that raised (also in errors.jsonl); rerun
+    #: to retry them
     errors: tuple[dict, ...]
     #: episodes run now (the rest came from the records of an earlier run)
     ran: int
+    #: episodes not run because their world's G_exp could not be planned (see errors)
+    skipped: int
     #: wall time of this call, seconds
     wall_time: float
 
@@ -468,10 +471,21 @@ def run_evaluation(cfg: EvalCfg) -> EvalResult:
     bars = {"disable": not cfg.progress, "dynamic_ncols": True}
     with tqdm(total=len(worlds), unit="G_exp", desc="experience graphs", **bars) as bar:
         errors = _run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar)
+    no_graph = {tuple(e["item"]) for e in errors}
+    runnable = [
+        e for e in todo if not (e.method in graph_methods and (e.task, e.variation) in no_graph)
+    ]
     initial = len(planned) - len(todo)
     with tqdm(total=len(planned), initial=initial, unit="episode", desc="episodes", **bars) as bar:
-        errors += _run_jobs(run_episode, todo, cfg, path, bar)
+        errors += _run_jobs(run_episode, runnable, cfg, path, bar)
     done = load_records(path, planned, cfg)
     records = tuple(done[e.key] for e in planned if e.key in done)
     summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
-    return EvalResult(records, summary, tuple(errors), len(todo), time.perf_counter() - start)
+    return EvalResult(
+        records,
+        summary,
+        tuple(errors),
+        len(runnable),
+        len(todo) - len(runnable),
+        time.perf_counter() - start,
+    )
