@@ -2,7 +2,8 @@
 
 Episodes are tasks x methods x variations x runs, each seeded from (task, method, variation, run)
 through `np.random.SeedSequence`, run in worker processes, appended to `episodes.jsonl` as each
-finishes (so an interrupted evaluation resumes), and summarised by `clients.eval_report`.
+finishes (so an interrupted evaluation resumes), and summarised by `clients.eval_report`. Each
+world's experience graph is planned once beforehand and kept in `experience/` for every worker.
 """
 
 from __future__ import annotations
