@@ -1,8 +1,9 @@
 """`blind planner`: serves BLIND sessions over zenoh, several at once (docs/protocol.md).
 
-Each session runs one `Method` (Algorithm 1 or a baseline) in its own thread against a
-`RemoteCritic`; the planner answers `solve` and `status` queries and takes critiques from
-`{p}/session/*/critique`. A bad request gets an error reply, a bad critique a log line.
+Each session runs one `Method` (Algorithm 1 or a baseline) in a spawned worker process; a
+thread of the planner relays the worker's candidates to a `RemoteCritic`. The planner answers
+`solve` and `status` queries and takes critiques from `{p}/session/*/critique`. A bad request
+gets an error reply, a bad critique a log line.
 """
 
 from __future__ import annotations
