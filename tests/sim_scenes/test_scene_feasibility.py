@@ -1,7 +1,7 @@
 """Every variation of both tasks is solvable: RRT-Connect (OMPL) on the full world finds a path.
 
-The planner sees everything (every solid and the hot zone) through `GroundTruth.is_free`; the
-path it returns is then re-checked segment by segment with `GroundTruth.check_motion`.
+The planner sees everything (every solid and the hot zone) through `GroundTruth.is_free`; each
+path it returns is re-checked segment by segment with `GroundTruth.check_motion` before it counts.
 """
 
 from __future__ import annotations
@@ -17,17 +17,18 @@ from ompl import util as ou
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import N_VARIATIONS, make_scene
 
-#: CPU seconds RRT-Connect may take per attempt (CPU, not wall time: the machine is shared), and
-#: attempts per problem (restarts beat one long run: solve times here are heavy-tailed; measured
-#: 0.3-4.7 s, median 1.3 s, on the 20 Stove variations)
+#: CPU seconds of this thread RRT-Connect may take per attempt (not wall time: the machine is
+#: shared; not process time: octomap's OpenMP threads spin), and attempts per problem: restarts
+#: beat one long run, solve times are heavy-tailed (0.5-3.3 s, median 1.2 s on the 20 Stoves)
 TIME_LIMIT = 3.0
-ATTEMPTS = 3
-#: OMPL's state-validity resolution along edges, as a fraction of the space's extent (~13 rad)
-RESOLUTION = 0.002
+ATTEMPTS = 4
+#: OMPL's state-validity resolution along edges, as a fraction of the space's extent (~13 rad);
+#: coarse for speed: a path whose edges skip a contact fails the exact re-check and is re-planned
+RESOLUTION = 0.005
 
 
 def plan(truth: GroundTruth, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-    """A collision-free joint path (n, 8) from start to goal, or None in the time limit."""
+    """A joint path (n, 8) from start to goal that `check_trajectory` passes, or None."""
     robot = truth.robot
     space = ob.RealVectorStateSpace(robot.dof)
     bounds = ob.RealVectorBounds(robot.dof)
@@ -50,16 +51,17 @@ def plan(truth: GroundTruth, start: np.ndarray, goal: np.ndarray) -> np.ndarray 
     for _ in range(ATTEMPTS):
         setup.clear()
         setup.setPlanner(og.RRTConnect(setup.getSpaceInformation()))
-        deadline = time.process_time() + TIME_LIMIT
-        done = ob.PlannerTerminationCondition(lambda d=deadline: time.process_time() > d)
-        if setup.solve(done) and setup.haveExactSolutionPath():
-            break
-    else:
-        return None
-    path = setup.getSolutionPath()
-    return np.array(
-        [[path.getState(k)[i] for i in range(robot.dof)] for k in range(path.getStateCount())]
-    )
+        deadline = time.thread_time() + TIME_LIMIT
+        done = ob.PlannerTerminationCondition(lambda d=deadline: time.thread_time() > d)
+        if not (setup.solve(done) and setup.haveExactSolutionPath()):
+            continue
+        found = setup.getSolutionPath()
+        path = np.array(
+            [[found.getState(k)[i] for i in range(robot.dof)] for k in range(found.getStateCount())]
+        )
+        if not any(truth.check_trajectory(path)):
+            return path
+    return None
 
 
 @pytest.mark.slow
@@ -71,7 +73,7 @@ def test_every_variation_has_a_collision_free_path(task: str) -> None:
         scene = make_scene(task, variation)
         truth = GroundTruth(scene)
         path = plan(truth, scene.start_q, scene.goal_q)
-        if path is None or any(truth.check_trajectory(path)):
+        if path is None:
             unsolved.append(variation)
         else:
             assert np.allclose(path[0], scene.start_q) and np.allclose(path[-1], scene.goal_q)
