@@ -11,6 +11,7 @@ unmet and never makes the solve fail.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -64,6 +65,9 @@ class GuidanceCfg:
     position_tol: float = 1e-3
     #: and, if it has a rotation, the rotation error (angle of R_target^T R) is within this, rad
     orientation_tol: float = 0.01
+    #: damped least-squares iterations and damping of the IK that seeds the trajectory
+    seed_iterations: int = 30
+    seed_damping: float = 0.05
 
 
 class PoseTerm:
@@ -166,9 +170,13 @@ class GuidedTrajOpt(TrajOpt):
         targets = tuple(targets)
         active = targets
         runs = []
+        seeding = 0.0
         while True:
             terms = (PoseTerm(self.kinematics, active, self.guidance),) if active else ()
-            runs.append(self._optimise(start, goal, init, terms))
+            t0 = time.perf_counter()
+            seed = init if init is not None or not active else self.seed(start, goal, active)
+            seeding += time.perf_counter() - t0
+            runs.append(self._optimise(start, goal, seed, terms))
             if runs[-1].success or not active:
                 break
             # targets that hold at a colliding result are kept; the others are dropped, and
@@ -185,11 +193,46 @@ class GuidedTrajOpt(TrajOpt):
             else (),
             iterations=sum(r.iterations for r in runs),
             qp_solves=sum(r.qp_solves for r in runs),
-            solve_time=sum(r.solve_time for r in runs),
+            solve_time=sum(r.solve_time for r in runs) + seeding,
             profile=Profile(
-                *(
-                    sum(getattr(r.profile, f) for r in runs)
-                    for f in ("fk", "distance", "qp", "other")
-                )
+                *(sum(getattr(r.profile, f) for r in runs) for f in ("fk", "distance", "qp")),
+                sum(r.profile.other for r in runs) + seeding,
             ),
+        )
+
+    def seed(
+        self, start: np.ndarray, goal: np.ndarray, targets: Sequence[PoseTarget]
+    ) -> np.ndarray:
+        """Initial trajectory (T+1, dof): straight in joint space between start, an IK solution
+        of each target (damped least squares from the straight line, within the joint limits,
+        ignoring collisions) and goal, so that the optimiser starts near the guidance."""
+        n, robot, cfg = self.cfg.n_steps, self.robot, self.guidance
+        straight = np.linspace(start, goal, n + 1)
+        steps, knots = [0], [start]
+        for target in sorted(targets, key=lambda t: t.step):
+            if not 0 < target.step < n or target.step == steps[-1]:
+                continue
+            q = straight[target.step].copy()
+            for _ in range(cfg.seed_iterations):
+                position, rotation, jac = self.kinematics.ee_pose(q)
+                error, rows = [position - target.position], [jac[:3]]
+                if target.rotation is not None:
+                    local = target.rotation.T @ rotation
+                    weight = target.orientation_weight
+                    error.append(weight * pin.log3(local))
+                    rows.append(weight * pin.Jlog3(local) @ rotation.T @ jac[3:])
+                e, J = np.concatenate(error), np.vstack(rows)
+                if np.abs(e).max() < cfg.position_tol:
+                    break
+                damping = cfg.seed_damping**2 * np.eye(len(e))
+                q = np.clip(
+                    q - J.T @ np.linalg.solve(J @ J.T + damping, e), robot.lower, robot.upper
+                )
+            steps.append(target.step)
+            knots.append(q)
+        steps.append(n)
+        knots.append(goal)
+        grid = np.arange(n + 1)
+        return np.stack(
+            [np.interp(grid, steps, np.array(knots)[:, d]) for d in range(robot.dof)], 1
         )

@@ -60,6 +60,9 @@ class TrajOptCfg:
     max_iterations: int = 60
     #: a linearisation has converged when the model improves the merit by less than this
     min_improvement: float = 1e-5
+    #: with constraints holding, the penalty grows for unmet terms (pose targets) only while
+    #: their error falls by this fraction per round
+    min_term_progress: float = 0.1
     #: violation of d_s (m) or of the step bound (rad) still counted as satisfied
     constraint_tol: float = 1e-3
     #: PIQP's absolute and relative tolerances; looser ones (1e-6) save a few PIQP iterations
@@ -204,6 +207,7 @@ class TrajOpt:
         mu, trust = c.penalty_init, c.trust_init
         ev, merit = self._measure(traj, terms, mu)
         iterations = qp_solves = 0
+        last_error = np.inf
         status = ""
         while not status:
             converged = False
@@ -243,8 +247,14 @@ class TrajOpt:
             verdict = "constraints hold" if hold else "constraints violated"
             if hold and not met:
                 verdict += ", targets unmet"
+            # terms' raw error (penalty at unit weight): a larger penalty only helps while it falls
+            error = sum(term.penalty(traj, 1.0) for term in terms)
+            stalled = hold and error > (1 - c.min_term_progress) * last_error
+            last_error = error
             if hold and met:
                 status = "converged" if converged else "iteration limit, constraints hold"
+            elif stalled:
+                status = f"converged, {verdict}"
             elif iterations >= c.max_iterations:
                 status = f"iteration limit, {verdict}"
             elif mu * c.penalty_factor > c.penalty_max:
