@@ -124,8 +124,9 @@ def observe(
 ) -> Observation:
     """One scan of `scene` with the robot at q (default: the start) fused into an OctoMap.
 
-    Range noise (if `cfg.camera.range_noise` > 0) is drawn from `rng`, which is then required.
-    The same inputs always give byte-identical observations.
+    Rays with no return within range insert nothing (that space stays unknown, as with a real
+    depth camera). Range noise (if `cfg.camera.range_noise` > 0) is drawn from `rng`, which is
+    then required. The same inputs always give byte-identical observations.
     """
     cam = cfg.camera
     q = scene.start_q if q is None else np.asarray(q, dtype=float)

@@ -20,9 +20,13 @@ def wall_grid():
     return observe(scene).to_grid(), camera_pose(scene, scene.start_q)[:3, 3]
 
 
-def test_camera_looks_along_its_x_axis_from_the_head(wall_grid) -> None:
-    _, origin = wall_grid
-    assert 0.9 < origin[2] < 1.6 and abs(origin[1]) < 0.05 and 0.0 < origin[0] < 0.4
+def test_camera_sits_on_the_head_and_looks_forward() -> None:
+    scene = wall_scene()
+    pose = camera_pose(scene, scene.start_q)
+    assert 0.9 < pose[2, 3] < 1.6 and abs(pose[1, 3]) < 0.05 and 0.0 < pose[0, 3] < 0.4
+    assert np.allclose(pose[:3, 0], [1.0, 0.0, 0.0], atol=1e-6)  # head (0, 0): straight ahead
+    tilted = camera_pose(dataclasses.replace(scene, head=(0.0, 0.5)), scene.start_q)
+    assert tilted[2, 0] < -0.4  # positive tilt looks down
 
 
 def test_voxel_on_sensed_face_is_occupied_behind_unknown_between_free(wall_grid) -> None:
