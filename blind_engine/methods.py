@@ -74,7 +74,7 @@ class MethodCfg:
     #: std of the torso's noise on that start, m (a raised torso lifts the whole arm)
     torso_noise: float = 0.005
     #: heights above the goal of their pre-grasp waypoint (drawn uniformly), metres
-    pregrasp: tuple[float, float] = (0.1, 0.3)
+    pregrasp: tuple[float, float] = (0.15, 0.4)
     #: share of the trajectory at which the pre-grasp waypoint is placed
     pregrasp_time: float = 0.8
 
