@@ -39,7 +39,7 @@ def world_grid(scene: Any, resolution: float = 0.025) -> Any:
     shapes += [("box", h.size, h.pose) for h in scene.hazards]
     for kind, size, pose in shapes:
         local = (centres - pose[:3, 3]) @ pose[:3, :3]
-        occupied |= distance_outside(coal_geometry(kind, size), local) <= 0.5 * resolution
+        occupied |= distance_outside(coal_geometry(kind, size), local) < 0.4999 * resolution
     states = np.where(occupied, OCCUPIED, FREE).astype(np.uint8).reshape(shape)
     return OccupancyGrid(low, resolution, states)
 
