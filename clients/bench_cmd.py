@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -58,12 +59,20 @@ def _targets(planner: Any, trajectory: np.ndarray) -> list[Any]:
     return targets
 
 
-def _record(result: Any, safe: bool) -> dict[str, Any]:
+def _timed(solve: Any, *args: Any) -> tuple[Any, float]:
+    """A solve's result and the CPU time it took, ms (wall time suffers on a shared machine)."""
+    t0 = time.process_time()
+    result = solve(*args)
+    return result, 1e3 * (time.process_time() - t0)
+
+
+def _record(result: Any, safe: bool, cpu_ms: float) -> dict[str, Any]:
     p = result.profile
     return {
         "success": bool(result.success),
         "safe": bool(safe),
         "ms": 1e3 * result.solve_time,
+        "cpu_ms": cpu_ms,
         "iterations": result.iterations,
         "qp_ms": 1e3 * p.qp,
         "fk_ms": 1e3 * p.fk,
@@ -97,12 +106,12 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
 
     start, goal = scene.start_q, scene.goal_q
     out = {}
-    plain = seen.solve(start, goal)
-    out["trajopt"] = _record(plain, safe(plain.trajectory))
+    plain, cpu = _timed(seen.solve, start, goal)
+    out["trajopt"] = _record(plain, safe(plain.trajectory), cpu)
     rng = np.random.default_rng([seed, variation])
     init = random_initial_trajectory(start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng)
-    randomised = seen.solve(start, goal, init)
-    out["trajopt_random"] = _record(randomised, safe(randomised.trajectory))
+    randomised, cpu = _timed(seen.solve, start, goal, init)
+    out["trajopt_random"] = _record(randomised, safe(randomised.trajectory), cpu)
     # the world is feasible if TrajOpt that sees all of it finds a safe motion from one of a few
     # initialisations (straight line, then via-points near the midpoint); time and iterations
     # are those of the last attempt
@@ -113,14 +122,14 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
         init = None
         if attempt:
             init = random_initial_trajectory(start, goal, seen.cfg.n_steps, lower, upper, rng)
-        world = full.solve(start, goal, init)
+        world, cpu = _timed(full.solve, start, goal, init)
         world_safe = world.success and safe(world.trajectory)
         if world_safe:
             break
-    out["trajopt_full_world"] = _record(world, world_safe) | {"attempts": attempt + 1}
+    out["trajopt_full_world"] = _record(world, world_safe, cpu) | {"attempts": attempt + 1}
     source = world.trajectory if world_safe else plain.trajectory
-    result = guided.solve(start, goal, _targets(guided, source))
-    out["guided_trajopt"] = _record(result, safe(result.trajectory))
+    result, cpu = _timed(guided.solve, start, goal, _targets(guided, source))
+    out["guided_trajopt"] = _record(result, safe(result.trajectory), cpu)
     return out
 
 
@@ -137,6 +146,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "truly_safe_rate": float(np.mean([r["safe"] for r in records])),
         "median_ms": float(np.median(ms)),
         "p90_ms": float(np.percentile(ms, 90)),
+        "median_cpu_ms": float(np.median([r["cpu_ms"] for r in records])),
+        "p90_cpu_ms": float(np.percentile([r["cpu_ms"] for r in records], 90)),
         "median_iterations": float(np.median(iterations)),
         "median_qp_ms_per_iteration": float(np.median(qp / np.maximum(iterations, 1))),
         "qp_share": float(qp.sum() / total),
@@ -175,7 +186,7 @@ def format_report(report: dict[str, dict[str, Any]]) -> str:
     """The benchmark as a text table per task."""
     lines = []
     head = (
-        f"{'method':<20}{'solves':>7}{'success':>9}{'safe':>7}{'median':>9}{'p90':>9}"
+        f"{'method':<20}{'solves':>7}{'success':>9}{'safe':>7}{'median':>9}{'p90':>9}{'cpu':>9}"
         f"{'iters':>7}{'qp/it':>8}{'qp%':>6}{'fk%':>6}{'dist%':>7}{'other%':>8}{'met':>6}"
     )
     for task, methods in report.items():
@@ -185,7 +196,8 @@ def format_report(report: dict[str, dict[str, Any]]) -> str:
             met = "" if s["targets_met_rate"] is None else f"{s['targets_met_rate']:.2f}"
             lines.append(
                 f"{name:<20}{s['solves']:>7}{s['success_rate']:>9.2f}{s['truly_safe_rate']:>7.2f}"
-                f"{s['median_ms']:>7.0f}ms{s['p90_ms']:>7.0f}ms{s['median_iterations']:>7.0f}"
+                f"{s['median_ms']:>7.0f}ms{s['p90_ms']:>7.0f}ms{s['median_cpu_ms']:>7.0f}ms"
+                f"{s['median_iterations']:>7.0f}"
                 f"{s['median_qp_ms_per_iteration']:>6.1f}ms{100 * share['qp']:>6.0f}"
                 f"{100 * share['fk']:>6.0f}{100 * share['distance']:>7.0f}"
                 f"{100 * share['other']:>8.0f}{met:>6}"

@@ -37,6 +37,7 @@ def test_summary_rates_times_and_report() -> None:
             "fk_ms": ms / 4,
             "distance_ms": ms / 4,
             "other_ms": ms / 4,
+            "cpu_ms": ms / 2,
             "targets_met": [True, s],
             "status": "converged",
         }
@@ -50,6 +51,7 @@ def test_summary_rates_times_and_report() -> None:
     assert summary["solves"] == 3
     assert summary["success_rate"] == 2 / 3 and summary["truly_safe_rate"] == 1 / 3
     assert summary["median_ms"] == 200.0 and summary["median_iterations"] == 5
+    assert summary["median_cpu_ms"] == 100.0
     assert summary["qp_share"] == 0.25 and summary["targets_met_rate"] == 5 / 6
     text = format_report({"box": {"guided_trajopt": summary}})
     assert "guided_trajopt" in text and "200ms" in text
