@@ -45,7 +45,7 @@ from blind_engine.guidance import make_guidance
 from blind_engine.guided_trajopt import GuidedTrajOpt, PoseTarget
 from blind_engine.occupancy import OccupancyGrid
 from blind_engine.robot_model import RobotSpec
-from blind_engine.trajopt import TrajOpt, TrajOptCfg, random_initial_trajectory
+from blind_engine.trajopt import TrajOptCfg, random_initial_trajectory
 
 METHOD_NAMES: tuple[str, ...] = (
     "blind",
@@ -119,8 +119,10 @@ class World:
     def __init__(self, robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> None:
         self.robot, self.cfg = robot, cfg
         self.field = DistanceField(grid)
-        self.trajopt = TrajOpt(robot, self.field, cfg.trajopt)
-        self.kinematics = self.trajopt.kinematics
+        #: plain TrajOpt when solved without targets; one instance, since covering the robot
+        #: with spheres takes about a second
+        self.planner = GuidedTrajOpt(robot, self.field, cfg.trajopt)
+        self.kinematics = self.planner.kinematics
 
     def ee_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """End-effector positions (n, 3) and rotations (n, 3, 3) at configurations (n, 8)."""
@@ -133,13 +135,6 @@ class World:
         out = np.eye(4)
         out[:3, :3], out[:3, 3] = R[0], p[0]
         return out
-
-    def plan_random(self, start: np.ndarray, goal: np.ndarray, rng: np.random.Generator):
-        """TrajOpt from a straight line through a random via configuration within the limits."""
-        init = random_initial_trajectory(
-            start, goal, self.cfg.trajopt.n_steps, self.robot.lower, self.robot.upper, rng
-        )
-        return self.trajopt.solve(start, goal, init)
 
 
 def build_experience(
@@ -156,8 +151,12 @@ def build_experience(
     and through a pre-grasp pose above the goal (goal orientation, height drawn from
     pregrasp) at pregrasp_time, before the task's goal; unreachable targets stay unmet.
     """
-    world = World(robot, problem.grid, cfg)
-    guided = GuidedTrajOpt(robot, world.field, cfg.trajopt)
+    return plan_experience(World(robot, problem.grid, cfg), problem, rng)
+
+
+def plan_experience(world: World, problem: Problem, rng: np.random.Generator) -> ExperienceGraph:
+    """build_experience in an existing World of the problem."""
+    robot, cfg = world.robot, world.cfg
     goal_pose = world.pose(problem.goal)
     ends = np.vstack([world.pose(problem.start)[:3, 3], goal_pose[:3, 3]])
     lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
@@ -167,7 +166,7 @@ def build_experience(
 
     def plan(j: int, g: np.random.Generator) -> np.ndarray | None:
         if j == 0:
-            result = world.trajopt.solve(problem.start, problem.goal)
+            result = world.planner.solve(problem.start, problem.goal)
             return result.trajectory if result.success else None
         start = np.clip(problem.start + g.normal(0.0, noise), robot.lower, robot.upper)
         above = goal_pose[:3, 3] + np.array([0.0, 0.0, g.uniform(*cfg.pregrasp)])
@@ -180,7 +179,7 @@ def build_experience(
                 orientation_weight=1.0,
             ),
         ]
-        result = guided.solve(start, problem.goal, targets)
+        result = world.planner.solve(start, problem.goal, targets)
         return result.trajectory if result.success else None
 
     return build_experience_graph(plan, world.ee_poses, cfg.blind.experience_for(problem.task), rng)
@@ -191,7 +190,6 @@ class GuidedFollower:
 
     def __init__(self, world: World, orientation_weight: float) -> None:
         self.world, self.orientation_weight = world, orientation_weight
-        self.guided = GuidedTrajOpt(world.robot, world.field, world.cfg.trajopt)
         self.n_steps = world.cfg.trajopt.n_steps
 
     def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
@@ -216,7 +214,7 @@ class GuidedFollower:
                 [np.interp(t, guidance.steps, configs[:, j]) for j in range(configs.shape[1])]
             )
         start, goal = model.configs[model.start], model.configs[model.goal]
-        result = self.guided.solve(start, goal, targets, init)
+        result = self.world.planner.solve(start, goal, targets, init)
         return Motion(
             success=result.success,
             status=result.status,
@@ -251,7 +249,7 @@ class LoopMethod:
             return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
 
         if self.model == "graph":
-            graph = problem.experience or build_experience(self.robot, problem, self.cfg, rng)
+            graph = problem.experience or plan_experience(world, problem, rng)
             model = task_model(
                 graph, problem.start, problem.goal, start_pose, goal_pose, features, c.length_weight
             )
@@ -301,7 +299,7 @@ class TrajOptMethod:
         init = random_initial_trajectory(
             problem.start, problem.goal, n, self.robot.lower, self.robot.upper, rng
         )
-        result = world.trajopt.solve(problem.start, problem.goal, init)
+        result = world.planner.solve(problem.start, problem.goal, (), init)
         candidate = Candidate(1, result.trajectory, ((0, n),), world.ee_poses(result.trajectory)[0])
         verdict = critic.review(candidate)
         accepted = isinstance(verdict, Accept)
