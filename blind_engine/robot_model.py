@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,13 +48,24 @@ class RobotSpec:
         return len(self.joint_names)
 
     def to_pin(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration (nq,) of a group configuration (dof,); continuous: cos, sin."""
+        """Pinocchio configuration (nq,) of a group configuration (dof,); continuous: cos, sin.
+
+        Raises ValueError unless q holds dof finite values (the checkers' and planners' entry).
+        """
         q = np.asarray(q, dtype=float)
+        if q.shape != (self.dof,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be {self.dof} finite joint values, got {q!r}")
+        linear, circular = self._layout
         out = np.empty(self.model.nq)
-        for joint in self.model.joints[1:]:
-            iq, iv = joint.idx_q, joint.idx_v
-            if joint.nq == 2:
-                out[iq], out[iq + 1] = np.cos(q[iv]), np.sin(q[iv])
-            else:
-                out[iq] = q[iv]
+        out[linear[:, 0]] = q[linear[:, 1]]
+        angles = q[circular[:, 1]]
+        out[circular[:, 0]], out[circular[:, 0] + 1] = np.cos(angles), np.sin(angles)
         return out
+
+    @functools.cached_property
+    def _layout(self) -> tuple[np.ndarray, np.ndarray]:
+        """(idx_q, idx_v) rows of one-coordinate joints and of continuous (cos, sin) joints."""
+        joints = list(self.model.joints)[1:]
+        linear = [(j.idx_q, j.idx_v) for j in joints if j.nq == 1]
+        circular = [(j.idx_q, j.idx_v) for j in joints if j.nq == 2]
+        return np.array(linear).reshape(-1, 2), np.array(circular).reshape(-1, 2)

@@ -108,9 +108,6 @@ class GroundTruth:
             model, geoms, pin.GeometryData(geoms)
         )
         self._contacts = [contact for _, _, contact in pairs]
-        joints = model.joints[1:]
-        self._linear = np.array([(j.idx_q, j.idx_v) for j in joints if j.nq == 1]).reshape(-1, 2)
-        self._circular = np.array([(j.idx_q, j.idx_v) for j in joints if j.nq == 2]).reshape(-1, 2)
 
     @classmethod
     def of_world(
@@ -155,20 +152,9 @@ class GroundTruth:
             lever[joint.idx_v] = reach
         return lever
 
-    def _pin_q(self, q: np.ndarray) -> np.ndarray:
-        """`RobotSpec.to_pin` without its Python loop (this is the checker's hot path)."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.robot.dof,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be {self.robot.dof} finite joint values, got {q!r}")
-        out = np.empty(self._model.nq)
-        out[self._linear[:, 0]] = q[self._linear[:, 1]]
-        angles = q[self._circular[:, 1]]
-        out[self._circular[:, 0]], out[self._circular[:, 0] + 1] = np.cos(angles), np.sin(angles)
-        return out
-
     def check(self, q: np.ndarray) -> list[Contact]:
         """Every contact of configuration q (8,): solids, hazard regions and self-collisions."""
-        q_pin = self._pin_q(q)
+        q_pin = self.robot.to_pin(q)
         if not pin.computeCollisions(self._model, self._data, self._broad, q_pin, True):
             return []
         pin.computeCollisions(self._model, self._data, self._geoms, self._geom_data, q_pin, False)
@@ -177,7 +163,9 @@ class GroundTruth:
 
     def is_free(self, q: np.ndarray) -> bool:
         """Whether configuration q touches nothing (no solid, hazard or self contact)."""
-        return not pin.computeCollisions(self._model, self._data, self._broad, self._pin_q(q), True)
+        return not pin.computeCollisions(
+            self._model, self._data, self._broad, self.robot.to_pin(q), True
+        )
 
     def base_contacts(self) -> list[Contact]:
         """Contacts of the fixed base links with the world (left out of `check`: no motion of the

@@ -147,6 +147,13 @@ def fetch_sapien_urdf() -> str:
 
 def planning_spec(head: tuple[float, float] = (0.0, 0.0)) -> RobotSpec:
     """The `arm_with_torso` group as the planner sees it, with the head locked at (pan, tilt)."""
+    return _planning_spec(float(head[0]), float(head[1]))
+
+
+@functools.cache
+def _planning_spec(pan: float, tilt: float) -> RobotSpec:
+    """planning_spec, built once per head pose (callers share it and must not mutate it)."""
+    head = (pan, tilt)
     fetch = load_fetch()
     model = fetch.model
     locked = [model.getJointId(name) for name in HEAD_JOINTS]
