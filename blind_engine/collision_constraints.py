@@ -46,11 +46,44 @@ class Evaluation:
     worst: float
 
 
-@functools.lru_cache(maxsize=8)
 def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinematics, SelfCollision]:
-    """Sphere kinematics and self-collision model of a robot, built once per robot and covering."""
-    kinematics = SphereKinematics(robot, spheres)
+    """Sphere kinematics and self-collision model of a robot, built once (~1-2 s) per distinct
+    robot description and covering: equal descriptions share them even as different objects."""
+    return _geometry_of(_fingerprint(robot), spheres, _Holder(robot))
+
+
+class _Holder:
+    """Carries a robot into the cache without taking part in its key."""
+
+    def __init__(self, robot: RobotSpec) -> None:
+        self.robot = robot
+
+    def __hash__(self) -> int:
+        return 0
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Holder)
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry_of(
+    fingerprint: bytes, spheres: SphereCfg, holder: _Holder
+) -> tuple[SphereKinematics, SelfCollision]:
+    kinematics = SphereKinematics(holder.robot, spheres)
     return kinematics, SelfCollision(kinematics)
+
+
+def _fingerprint(robot: RobotSpec) -> bytes:
+    """Bytes that differ between robot descriptions: joint placements, limits, primitives."""
+    parts = [np.concatenate([robot.lower, robot.upper])]
+    parts += [m.homogeneous.ravel() for m in robot.model.jointPlacements]
+    for geom in robot.collision_model.geometryObjects:
+        shape = geom.geometry
+        size = [getattr(shape, name, 0.0) for name in ("radius", "halfLength")]
+        size += list(np.ravel(getattr(shape, "halfSide", [])))
+        parts += [geom.placement.homogeneous.ravel(), np.array([geom.parentJoint, *size])]
+    names = "|".join([*robot.joint_names, *(f"{a}:{b}" for a, b in robot.self_collision_pairs)])
+    return np.concatenate(parts).round(9).tobytes() + names.encode()
 
 
 def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:

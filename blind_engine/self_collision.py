@@ -21,7 +21,7 @@ from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
 #: voxel size of the body fields, metres (the voxelisation adds at most half of it)
 BODY_RESOLUTION: float = 0.02
 #: random configurations sampled to find arm sphere pairs that can come close
-PAIR_SAMPLES: int = 2000
+PAIR_SAMPLES: int = 1000
 #: arm sphere pairs never closer than this in the samples are not checked, metres
 REACH: float = 0.1
 
