@@ -233,7 +233,9 @@ def draw_candidate(
         ax.set_xlabel("xyz"[i] + " (m)")
         ax.set_ylabel("xyz"[j] + " (m)")
     axes[1].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"session {msg.session}, candidate {msg.iteration} (dashed: unsensed solids)")
+    fig.suptitle(
+        f"session {msg.session}, candidate {msg.iteration} (dashed: solids the camera cannot see, and hazards)"
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
