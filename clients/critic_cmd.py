@@ -234,7 +234,8 @@ def draw_candidate(
         ax.set_ylabel("xyz"[j] + " (m)")
     axes[1].legend(fontsize=7, loc="upper right")
     fig.suptitle(
-        f"session {msg.session}, candidate {msg.iteration} (dashed: solids the camera cannot see, and hazards)"
+        f"session {msg.session}, candidate {msg.iteration} "
+        "(dashed: hazards and solids the camera cannot see)"
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
