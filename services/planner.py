@@ -12,6 +12,7 @@ import argparse
 import logging
 import multiprocessing
 import secrets
+import signal
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -344,6 +345,7 @@ def session_worker(
 ) -> None:
     """Body of a session's worker process: run the method, send back the result fields."""
     die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the planner's to handle; it ends us
     try:
         from blind_engine.methods import MethodCfg, Problem, make_method
         from blind_engine.occupancy import OccupancyGrid
