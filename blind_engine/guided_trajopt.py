@@ -1,11 +1,12 @@
 """Guided TrajOpt, formulation (1) of the paper: TrajOpt plus end-effector pose targets (1d).
 
 Each target asks the gripper frame at one waypoint to reach a position (and optionally a
-rotation). Targets enter as l1 penalties of fixed weight, linearised with pinocchio's frame
-Jacobian, with a weight that grows with (and stays below) the collision penalty. When the solve
-ends in collision, the targets it did not meet are dropped and the problem is solved again (all
-of them if every target was met): a target that cannot be reached without collision is reported
-unmet and never makes the solve fail.
+rotation). Targets enter as l1 penalties linearised with pinocchio's frame Jacobian, with a
+weight that grows with (and stays below) the collision penalty; the trajectory is seeded through
+IK solutions of the targets. When the solve ends in collision, the targets it did not meet are
+dropped and the problem is solved again (all of them if every target was met): a target that
+cannot be reached without collision is reported unmet and never makes the solve fail. Position
+targets count as met within 1 mm per coordinate, rotations within 0.01 rad (`GuidanceCfg`).
 """
 
 from __future__ import annotations

@@ -3,9 +3,12 @@
 Every collision primitive of the `RobotSpec` (box, cylinder, capsule, sphere) is covered by
 spheres that contain it, so the signed distance of a sphere (field value at its centre minus its
 radius) never exceeds the distance of the primitive it covers. `RobotSpheres.link_overreach`
-records, per link, how far at most its spheres reach beyond its primitives (the covering error).
-Pinocchio does the per-configuration kinematics; sphere centres and their positional Jacobians
-are then assembled for all waypoints at once with numpy.
+records, per link, how far at most its spheres reach beyond its primitives (the covering error;
+on our Fetch with the default 2 cm target: 0.6-3.8 cm for the arm links, ~170 moving spheres).
+The kinematic chain is replayed in numpy from pinocchio's joint placements and axes for all
+waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
+Jacobians follow from it without a loop over waypoints. Pinocchio itself gives the end-effector
+pose and frame Jacobian (LOCAL_WORLD_ALIGNED) at the few waypoints that carry targets.
 """
 
 from __future__ import annotations
