@@ -4,6 +4,7 @@ is refused on every key a service reads, and a console critic may come late and 
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import signal
@@ -99,8 +100,8 @@ def system(
         yield system
         for subscriber in system.subscribers:
             subscriber.undeclare()
-    codes = procs.stop_all()
-    assert codes == [0] * len(codes), f"services did not stop cleanly: {codes}"
+    codes = dict(zip(procs.children, procs.stop_all(), strict=True))
+    assert codes["world"] == codes["planner"] == 0, f"services did not stop cleanly: {codes}"
     assert running_with(prefix) == [], "a process of the test system is still running"
 
 
@@ -166,9 +167,18 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
 
     rng = np.random.default_rng(0)
     fake = CandidateMsg(
-        "fake", WORLD, "oracle", "p1", "blind", 1, 20, joints,
-        rng.normal(size=(5, 8)), [[0, 4]], rng.normal(size=(5, 3)),
-    )  # fmt: skip
+        "fake",
+        WORLD,
+        "oracle",
+        "p1",
+        "blind",
+        1,
+        20,
+        joints,
+        rng.normal(size=(5, 8)),
+        [[0, 4]],
+        rng.normal(size=(5, 3)),
+    )
     candidate = keys.session("fake", "candidate")
     zs.put(candidate, b"junk")
     zs.put(candidate, tampered(fake, ee_positions=raw(np.full((5, 3), np.nan))))
@@ -257,3 +267,38 @@ def test_console_critic_late_killed_and_restarted(
     assert run.steps > 0
     if any(contacts_along(status.result.trajectory)):  # accepted unseen: the walls stop it
         assert run.contacts and all(" x " in c for c in run.contacts), run.contacts
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_solve_command_prints_progress_and_json(system: System, tmp_path: Path) -> None:
+    procs = system.procs
+    procs.start("oracle2", ["critic", "oracle", "--id", "o2", "--world", WORLD, *system.common])
+    procs.wait_for("oracle2", "ready", 60.0)
+    solve = [
+        "solve",
+        "--world",
+        WORLD,
+        "--critic",
+        "o2",
+        "--method",
+        "trajopt",
+        "--json",
+        "--out",
+        str(tmp_path),
+        "--planner",
+        "p1",
+        *system.common,
+    ]
+    procs.start("solve", solve).wait(180.0)
+    lines = procs.log("solve").strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert {"status", "accepted", "teaching_effort", "path_length", "session"} <= set(summary)
+    assert f"session {summary['session']} on planner p1" in lines[0]
+    assert any(line.startswith("candidate 1: 1 segments") for line in lines)
+    assert any("critic o2:" in line for line in lines)
+    record = json.loads(Path(summary["record"]).read_text())
+    assert record["result"]["teaching_effort"] == summary["teaching_effort"] == 1
+    assert Path(summary["picture"]).stat().st_size > 10_000
+    assert procs.children["solve"].returncode == (0 if summary["success"] else 1)
+    assert procs.stop("oracle2") == 0
