@@ -349,6 +349,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oracle.set_defaults(func=run_oracle)
     console = roles.add_parser("console", help="a person's critic in this terminal")
     console.add_argument("--session", required=True, help="session id printed by blind solve")
-    console.add_argument("--out", default="blind-console", help="folder for the pictures")
+    console.add_argument("--out", default="out/console", help="folder for the pictures")
     add_zenoh_args(console, "console")
     console.set_defaults(func=run_console)

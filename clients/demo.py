@@ -68,7 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--variation", type=int, default=0, help="variation, 0 nominal")
     parser.add_argument("--method", default="blind", help="planning method")
     parser.add_argument("--seed", type=int, default=0, help="session seed")
-    parser.add_argument("--out", default="demo-out", help="folder for record, picture, logs")
+    parser.add_argument("--out", default="out/demo", help="folder for record, picture, logs")
     parser.add_argument("--port", type=int, default=0, help="world's port (default: a free one)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds for the solve")
     parser.add_argument("--json", action="store_true", help="last stdout line: result as JSON")
