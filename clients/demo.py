@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Any
 
 from services.zenoh_config import ANY_LOOPBACK, die_with_parent
 
@@ -158,14 +158,21 @@ def _solve(
     world: str,
     children: dict[str, subprocess.Popen],
     out: Path,
-) -> tuple[ResultMsg, dict[str, str]] | str:
+) -> tuple[ResultMsg, dict[str, Any]] | str:
     """Solve through the services while watching them; the result and paths, or what failed."""
-    from clients.solve_cmd import describe, find_planner, solve_remote, write_record
+    from clients.solve_cmd import (
+        describe,
+        describe_execution,
+        execute,
+        find_planner,
+        solve_remote,
+        write_record,
+    )
     from services.messages import SolveRequest
     from services.zenoh_config import Keys, RemoteError, ZenohCfg, open_session
 
     keys = Keys(prefix)
-    done: list[tuple[ResultMsg, dict[str, str]] | str] = []
+    done: list[tuple[ResultMsg, dict[str, Any]] | str] = []
     with open_session(ZenohCfg(listen=(ANY_LOOPBACK,), connect=(hub,), prefix=prefix)) as zs:
 
         def solve() -> None:
@@ -181,7 +188,12 @@ def _solve(
                     lambda e: print(describe(e), flush=True),
                 )
                 assert record.result is not None
-                done.append((record.result, write_record(zs, keys, record, out)))
+                paths = write_record(zs, keys, record, out)
+                if record.result.accepted:
+                    run = execute(zs, keys, world, record.result.trajectory)
+                    print(describe_execution(run), flush=True)
+                    paths["executed_contacts"] = list(run.contacts)
+                done.append((record.result, paths))
             except RemoteError as err:
                 done.append(str(err))
             except Exception as err:  # e.g. the session closed under it: reported, not raised

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from services.messages import (
     CandidateMsg,
     CritiqueMsg,
@@ -23,6 +25,7 @@ from services.messages import (
     ExecuteRequest,
     MessageError,
     Observation,
+    ProblemMsg,
     ResultMsg,
     SolveReply,
     SolveRequest,
@@ -139,6 +142,22 @@ def describe(event: CandidateMsg | CritiqueMsg) -> str:
     return f"  critic {event.critic}: bad segments {bad or 'none'} of {len(event.labels)}"
 
 
+def execute(session: zenoh.Session, keys: Keys, world: str, trajectory: np.ndarray) -> ExecuteReply:
+    """Run an accepted trajectory in the world's SAPIEN simulation; what it met."""
+    joints = query(session, keys.world(world, "problem"), ProblemMsg).joint_names
+    request = ExecuteRequest(joints, trajectory)
+    return query(session, keys.world(world, "execute"), ExecuteReply, request, timeout=120.0)
+
+
+def describe_execution(run: ExecuteReply) -> str:
+    """One line on an execution in simulation."""
+    met = ", ".join(run.contacts[:5]) + (" ..." if len(run.contacts) > 5 else "")
+    return (
+        f"executed in simulation: {run.steps} steps, worst tracking error "
+        f"{run.max_tracking_error:.3f} rad, {len(run.contacts)} contacts{': ' + met if met else ''}"
+    )
+
+
 def error_summary(reason: str) -> dict[str, object]:
     """The `--json` summary of a session that could not run."""
     return {
@@ -237,19 +256,9 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
             if args.execute and result.accepted:
-                run_ = query(
-                    session,
-                    keys.world(args.world, "execute"),
-                    ExecuteReply,
-                    ExecuteRequest(record.candidates[-1].joint_names, result.trajectory),
-                    timeout=120.0,
-                )
+                run_ = execute(session, keys, args.world, result.trajectory)
                 summary["executed_contacts"] = list(run_.contacts)
-                print(
-                    f"executed in simulation: {len(run_.contacts)} contacts "
-                    f"{list(run_.contacts)[:5]}",
-                    flush=True,
-                )
+                print(describe_execution(run_), flush=True)
             if args.out:
                 summary.update(write_record(session, keys, record, Path(args.out)))
                 print(f"record: {summary['record']}", flush=True)
