@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from typing import TYPE_CHECKING
@@ -35,3 +36,21 @@ def test_router_joins_two_clients(processes: Processes) -> None:
         queryable.undeclare()
         subscriber.undeclare()
     assert processes.stop("router") == 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_every_role_in_client_mode_through_the_router(processes: Processes) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    processes.start("router", ["router", "--listen", endpoint])
+    processes.wait_for("router", "ready", 20.0)
+    client = ["--prefix", "via-router", "--mode", "client", "--connect", endpoint]
+    processes.start("world", ["world", "--id", "box0", *client])
+    processes.start("planner", ["planner", "--id", "p1", *client])
+    processes.start("oracle", ["critic", "oracle", "--world", "box0", *client])
+    solve = ["solve", "--world", "box0", "--critic", "oracle", "--method", "trajopt", "--json"]
+    assert processes.start("solve", [*solve, *client]).wait(180.0) in (0, 1)
+    summary = json.loads(processes.log("solve").strip().splitlines()[-1])
+    assert summary["teaching_effort"] == 1 and summary["status"] != "", summary
+    assert "critic oracle:" in processes.log("solve")
+    assert [processes.stop(name) for name in ("oracle", "planner", "world", "router")] == [0] * 4
