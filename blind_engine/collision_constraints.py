@@ -171,10 +171,12 @@ class TrajectoryConstraints:
         return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
 
     def _self_required(self, key: np.ndarray) -> np.ndarray:
-        """Required distance of self contacts: self_distance, or less for a pair that is closer
-        at the start or goal (the spheres overlap conservatively at some rest poses), which
-        must then not get closer anywhere along the motion."""
-        return np.minimum(self._self_end[:, key].min(axis=0), self.cfg.self_distance)
+        """Required distance of self contacts: self_distance, or, for a pair already closer at
+        the start or goal (the spheres overlap conservatively at some rest poses), its distance
+        there less self_distance: it may not get much closer anywhere along the motion."""
+        d = self.cfg.self_distance
+        end = self._self_end[:, key].min(axis=0)
+        return np.where(end < d, end - d, d)
 
     def evaluate(self, traj: np.ndarray) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof)."""
@@ -203,7 +205,10 @@ class TrajectoryConstraints:
         slf = np.maximum(self_req - contacts.value, 0.0)
         np.maximum.at(per_group, (self._seg[contacts.config], groups - 1), slf)
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
-        worst = max(per_group.max(), step.max())
+        # self contacts count as held within self_tolerance: the spheres are conservative by
+        # 1-4 cm, and the body fields' gradients jump at voxel faces
+        allowance = max(c.self_tolerance - c.constraint_tol, 0.0)
+        worst = max(per_group[:, :-1].max(), step.max(), slf.max(initial=0.0) - allowance)
         return Evaluation(
             batch,
             env,
@@ -276,7 +281,10 @@ class TrajectoryConstraints:
         seg, alpha = self._seg[m], self._alpha[m][:, None]
         coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
         n = len(m)
-        lower = required - value + np.einsum("kd,kd->k", grad, configs[m])
+        # aim half the tolerance inside, so that linearisation error does not leave a result
+        # violating by a hair (the body fields' gradients jump at voxel faces)
+        target = required + 0.5 * self.cfg.constraint_tol
+        lower = target - value + np.einsum("kd,kd->k", grad, configs[m])
         return PenaltyRows(
             waypoint=np.stack([seg, seg + 1], axis=1),
             coef=coef,

@@ -35,6 +35,8 @@ class TrajOptCfg:
     safe_distance: float = 0.03
     #: distance kept between links that may collide, metres (their spheres are conservative)
     self_distance: float = 0.01
+    #: self_distance still counts as kept when missed by at most this, metres
+    self_tolerance: float = 0.005
     #: pairs closer than the required distance plus this margin are linearised, metres
     margin: float = 0.05
     #: at most this many of them per link and configuration (the closest), for smaller QPs
