@@ -34,6 +34,9 @@ class CartesianCfg:
     safe_distance: float = 0.03
     #: gain of the null-space push, rad per metre of missing clearance
     push_gain: float = 5.0
+    #: gain of the null-space pull towards a reference posture (the node's configuration on the
+    #: graph, the start-to-goal blend on the grid), per iteration
+    posture_gain: float = 0.2
     #: weight of the orientation error against the position error (0: position only)
     orientation_weight: float = 0.0
     #: largest joint change between consecutive waypoints of the output, rad (m for the torso)
@@ -61,9 +64,14 @@ class CartesianPlanner:
         return float(sd.min())
 
     def ik(
-        self, q0: np.ndarray, position: np.ndarray, rotation: np.ndarray | None
+        self,
+        q0: np.ndarray,
+        position: np.ndarray,
+        rotation: np.ndarray | None,
+        posture: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
-        """Configuration near q0 putting the end effector at position (rotation): (q, error m)."""
+        """Configuration from q0 putting the end effector at position (rotation), drawn towards
+        posture (8,) in the null space when given: (q, position error m)."""
         c = self.cfg
         q = q0.copy()
         radius = self.kin.spheres.radius
@@ -87,6 +95,9 @@ class CartesianPlanner:
                 break
             pinv = J.T @ np.linalg.inv(J @ J.T + c.damping**2 * np.eye(len(e)))
             dq = pinv @ e
+            null = np.eye(len(q)) - pinv @ J
+            if posture is not None:
+                dq += null @ (c.posture_gain * (posture - q))
             batch = self.kin.evaluate(q[None])
             sd, grad = self.field.query(batch.centres[0])
             near = np.flatnonzero(sd - radius < c.safe_distance)
@@ -94,7 +105,7 @@ class CartesianPlanner:
                 jp = self.kin.point_jacobians(batch, np.zeros(len(near), dtype=int), near)
                 missing = c.safe_distance - (sd[near] - radius[near])
                 push = np.einsum("k,ka,kad->d", c.push_gain * missing, grad[near], jp)
-                dq += (np.eye(len(q)) - pinv @ J) @ push
+                dq += null @ push
             scale = max(1.0, np.abs(dq).max() / c.max_step)
             q = np.clip(q + dq / scale, self.lower, self.upper)
         if not np.isfinite(best_err):
@@ -108,15 +119,20 @@ class CartesianPlanner:
             raise ValueError(
                 "the Cartesian planner needs the model's start and goal configurations"
             )
-        q = model.configs[model.start].copy()
+        q_start, q_goal = model.configs[model.start], model.configs[model.goal]
+        q = q_start.copy()
         hops, met = [q[None]], []
-        for node in path[1:-1]:
+        for k, node in enumerate(path[1:-1], start=1):
             rotation = None if model.rotations is None else model.rotations[node]
-            q_next, err = self.ik(q, model.positions[node], rotation)
+            posture = model.configs[node]
+            if not np.all(np.isfinite(posture)):
+                s = k / (len(path) - 1)
+                posture = (1 - s) * q_start + s * q_goal
+            q_next, err = self.ik(q, model.positions[node], rotation, posture)
             met.append(err <= self.cfg.tolerance)
             hops.append(self._interpolate(q, q_next))
             q = q_next
-        hops.append(self._interpolate(q, model.configs[model.goal]))
+        hops.append(self._interpolate(q, q_goal))
         lengths = [len(h) for h in hops[1:]]
         ends = np.cumsum(lengths)
         steps = tuple(
