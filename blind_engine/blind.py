@@ -42,6 +42,11 @@ class BlindCfg:
     length_weight: float = 0.05
     #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
     penalty: float = 1.0
+    #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
+    #: is silent): a bad segment is known unsafe, and a node whose every way on was labelled bad
+    #: gets a low value, so the search leaves such dead ends instead of repeating the path
+    #: (Box v0 before this: the same path, bad at one edge, 13 times in 20 queries)
+    bad_edge_penalty: float = 100.0
     #: weight of the guidance targets' orientation in Guided TrajOpt; 0 constrains position only
     orientation_weight: float = 0.0
 
@@ -98,18 +103,27 @@ class RewardLearner(Protocol):
 
 
 class BirlLearner:
-    """BLIND's learner: PolicyWalk over all critiques so far, warm-started at the last MAP."""
+    """BLIND's learner: PolicyWalk over all critiques so far, warm-started at the last MAP.
 
-    def __init__(self, model: TaskModel, cfg: BirlCfg, estimate: str = "mean") -> None:
+    The guidance reward is w . phi at the BIRL estimate minus bad_edge_penalty on every edge
+    labelled bad more often than good (BlindCfg.bad_edge_penalty); the likelihood is the paper's.
+    """
+
+    def __init__(
+        self, model: TaskModel, cfg: BirlCfg, estimate: str = "mean", bad_edge_penalty: float = 0.0
+    ) -> None:
         self.model, self.cfg, self.estimate = model, cfg, estimate
+        self.bad_edge_penalty = bad_edge_penalty
         self._w = np.zeros(model.features.shape[1])
         self._edges: list[int] = []
         self._good: list[bool] = []
+        self._balance = np.zeros(model.n_edges)
         self.last: BirlResult | None = None
 
     def reward(self, rng: np.random.Generator) -> np.ndarray:
-        """w . phi at the current estimate (all zeros before the first critique)."""
-        return self.model.reward(self._w)
+        """w . phi at the current estimate (all zeros before the first critique), minus the
+        penalty on edges known bad."""
+        return self.model.reward(self._w) - self.bad_edge_penalty * (self._balance < 0)
 
     def weights(self) -> np.ndarray:
         """The current estimate, (k,)."""
@@ -119,6 +133,7 @@ class BirlLearner:
         """Add the labels and rerun PolicyWalk."""
         self._edges += [int(e) for e in edges]
         self._good += [bool(g) for g in good]
+        np.add.at(self._balance, np.asarray(edges), np.where(np.asarray(good, bool), 1.0, -1.0))
         init = None if self.last is None else self.last.map
         self.last = policy_walk(
             self.model, np.array(self._edges), np.array(self._good), self.cfg, rng, init

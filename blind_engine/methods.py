@@ -281,7 +281,7 @@ class LoopMethod:
             )
         learner: RewardLearner
         if self.learner == "birl":
-            learner = BirlLearner(model, c.birl, c.estimate)
+            learner = BirlLearner(model, c.birl, c.estimate, c.bad_edge_penalty)
         elif self.learner == "penalty":
             learner = PenaltyLearner(model, c.penalty)
         else:

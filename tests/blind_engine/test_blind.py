@@ -117,3 +117,45 @@ def test_wrong_number_of_labels_is_rejected() -> None:
     candidate = episode.propose()
     with pytest.raises(ValueError, match="labels for a candidate with"):
         episode.tell(Critique((True,) * (candidate.n_segments + 1)))
+
+
+class RecordingInterpolation(NodeInterpolation):
+    """NodeInterpolation that remembers the guidance paths it followed."""
+
+    def __init__(self) -> None:
+        self.paths: list[tuple[int, ...]] = []
+
+    def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
+        self.paths.append(path)
+        return super().follow(model, path, rng)
+
+
+class DeadEndCritic:
+    """Bad on every way out of the third node of the first path (a dead end behind good
+    segments); accepts any other path."""
+
+    def __init__(self, follower: RecordingInterpolation) -> None:
+        self.follower = follower
+
+    def review(self, candidate: Candidate) -> Accept | Critique:
+        dead_end = self.follower.paths[0][2]
+        labels = tuple(a != dead_end for a in self.follower.paths[-1][:-1])
+        return Accept() if all(labels) else Critique(labels)
+
+
+def test_blind_leaves_a_dead_end_and_never_repeats_a_bad_edge() -> None:
+    model = problem()
+    cfg = BlindCfg(budget=20, birl=BirlCfg(chain_length=400, burn_in=100))
+    follower = RecordingInterpolation()
+    learner = BirlLearner(model, cfg.birl, bad_edge_penalty=cfg.bad_edge_penalty)
+    episode = BlindEpisode(model, follower, learner, cfg, np.random.default_rng(3))
+    result = episode.run(DeadEndCritic(follower))
+    repeats, bad_edges = 0, set()
+    for record in result.records:
+        edges = list(itertools.pairwise(record.path))
+        repeats += bool(set(edges) & bad_edges)
+        if record.labels is not None:
+            bad_edges |= {e for e, good in zip(edges, record.labels, strict=True) if not good}
+    assert result.success, result.status
+    assert repeats == 0
+    assert follower.paths[0][2] not in result.records[-1].path
