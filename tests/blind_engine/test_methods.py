@@ -128,11 +128,6 @@ def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate: tuple[Scene, Pro
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="Box variation 0 is not yet calibrated (issue 3): no G_exp node sequence we plan is "
-    "safe on the full world and BLIND exhausts the budget; remove this mark once it passes",
-)
 def test_blind_is_accepted_on_the_box_task() -> None:
     scene = make_scene("box", 0)
     grid = observe(scene).to_grid()
@@ -141,4 +136,5 @@ def test_blind_is_accepted_on_the_box_task() -> None:
     problem = Problem(scene.start_q, scene.goal_q, grid, "box")
     result = make_method("blind", robot).run(problem, critic, np.random.default_rng(0))
     assert result.success, f"{result.status}; labels {[r.labels for r in result.records]}"
-    assert result.teaching_effort <= MethodCfg().blind.budget
+    assert result.teaching_effort == critic.reviews <= 5
+    assert not any(GroundTruth(scene).check_trajectory(result.trajectory))
