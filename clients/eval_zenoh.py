@@ -1,0 +1,307 @@
+"""`blind eval --via zenoh`: the scripted evaluation through running services, not in-process.
+
+The episodes, seeds, feature set and budget are those of `clients.evaluation.plan_episodes`; each
+episode is one session (its seed the solve request's seed) on one of N `blind planner`
+processes, reviewed by the `blind critic oracle` of its world, all started here as zenoh peers
+on loopback (this process listens on a free `tcp/127.0.0.1` port, the children connect to it).
+Worlds are served one at a time: a `blind world` and its oracle per (task, variation).
+
+Records go to the same `episodes.jsonl` (resumable, `via: "zenoh"`) and the same report. What the
+services cannot give is missing from them: per iteration only `iteration`, `labels`,
+`bad_segments` and `critic` are kept (no oracle contacts, goal check, timings, weights or
+guidance path), and there is no `reward_graph`, so no reward plot. Graph methods plan their own
+G_exp from the session seed in the planner (the planner takes no experience file), so their
+numbers differ from the in-process ones, which share one G_exp per world. `wall_time` is the
+planner's session time (worker start, world fetch and critique round trips included);
+`prepare_time` is the world's and oracle's start-up, charged to the world's first episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from clients.demo import free_port, spawn, stop
+from clients.evaluation import (
+    ERRORS_FILE,
+    RECORDS_FILE,
+    Episode,
+    EvalCfg,
+    EvalResult,
+    load_records,
+    plan_episodes,
+)
+from clients.solve_cmd import SessionLog, solve_remote
+from services.messages import SolveRequest
+from services.zenoh_config import ANY_LOOPBACK, Keys, RemoteError, ZenohCfg, alive, open_session
+
+#: result statuses of sessions that the services, not the method, ended (planner.py,
+#: remote_critic.py): logged as errors and retried on resume, like a crashed in-process episode
+SERVICE_FAILURES = (
+    "planning failed",
+    "session worker exited",
+    "planner stopped",
+    "critic timed out",
+    "world ",
+)
+
+
+@dataclass(frozen=True)
+class ZenohEvalCfg:
+    """How the evaluation runs its services."""
+
+    #: `blind planner` processes; each serves one session at a time
+    planners: int = 2
+    #: seconds one session may take
+    session_timeout: float = 1800.0
+    #: seconds a world, oracle or planner may take to come up
+    startup_timeout: float = 300.0
+
+    def __post_init__(self) -> None:
+        if self.planners < 1 or self.session_timeout <= 0 or self.startup_timeout <= 0:
+            raise ValueError(
+                f"need planners >= 1 and positive timeouts, got {self.planners}, "
+                f"{self.session_timeout}, {self.startup_timeout}"
+            )
+
+
+class ServiceDiedError(RuntimeError):
+    """A service process the evaluation started exited while it was needed."""
+
+
+class Services:
+    """The child processes of one evaluation, their logs, and the peer they connect to."""
+
+    def __init__(self, logs: Path, hub: str, prefix: str) -> None:
+        self.logs = logs
+        self.hub = hub
+        self.prefix = prefix
+        self.children: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, argv: list[str]) -> None:
+        """Start `blind ARGV... --prefix P --listen ANY --connect HUB`, logging to logs/NAME.log."""
+        common = ["--prefix", self.prefix, "--listen", ANY_LOOPBACK, "--connect", self.hub]
+        with open(self.logs / f"{name}.log", "ab") as log:
+            self.children[name] = spawn([*argv, *common], log)
+
+    def check(self) -> None:
+        """ServiceDiedError naming the children that exited, with their last log line."""
+        dead = {n: c.returncode for n, c in self.children.items() if c.poll() is not None}
+        if dead:
+            words = {n: _last_line(self.logs / f"{n}.log") for n in dead}
+            raise ServiceDiedError(f"services exited early: codes {dead}, last words {words}")
+
+    def stop(self, names: Sequence[str]) -> None:
+        """SIGTERM (then SIGKILL) the named children and forget them."""
+        stop([self.children.pop(n) for n in names if n in self.children])
+
+    def wait_alive(self, session: Any, keys: Keys, role: str, ident: str, timeout: float) -> None:
+        """Wait for the liveliness token of role/ident while watching the children."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.check()
+            try:
+                alive(session, keys, role, ident, 0.5)
+                return
+            except RemoteError:
+                if time.monotonic() > deadline:
+                    raise RemoteError(
+                        f"{role} {ident} not alive after {timeout} s; see {self.logs}"
+                    ) from None
+
+
+def _last_line(path: Path) -> str:
+    lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
+    return lines[-1] if lines else ""
+
+
+@contextmanager
+def running_services(out: Path) -> Iterator[tuple[Services, Any, Keys]]:
+    """A zenoh peer listening on a free loopback port and the Services connecting to it.
+
+    Every child is stopped on leaving, also on Ctrl-C or SIGTERM (turned into KeyboardInterrupt).
+    """
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    prefix = f"blind-eval-{os.getpid()}"
+    services = Services(logs, hub, prefix)
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        with open_session(ZenohCfg(listen=(hub,), connect=(), prefix=prefix)) as session:
+            try:
+                yield services, session, Keys(prefix)
+            finally:
+                services.stop(list(services.children))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def failure(result_status: str) -> bool:
+    """Whether a session's status says the services, not the method, ended it."""
+    return result_status.startswith(SERVICE_FAILURES)
+
+
+def episode_record(
+    episode: Episode, cfg: EvalCfg, log: SessionLog, prepare_time: float
+) -> dict[str, Any]:
+    """The evaluation record of an episode run as a session, in the in-process record's form."""
+    result = log.result
+    assert result is not None
+    iterations = [
+        {
+            "iteration": c.iteration,
+            "labels": None if c.accept else list(c.labels),
+            "bad_segments": [k for k, good in enumerate(c.labels) if not good],
+            "critic": c.critic,
+        }
+        for c in sorted(log.critiques, key=lambda c: c.iteration)
+    ]
+    return {
+        "task": episode.task,
+        "method": episode.method,
+        "variation": episode.variation,
+        "run": episode.run,
+        "seed": episode.seed,
+        "features": cfg.features,
+        "budget": cfg.budget,
+        "success": result.success,
+        "status": result.status,
+        "teaching_effort": result.teaching_effort,
+        "path_length": result.path_length,
+        "wall_time": result.wall_time,
+        "prepare_time": prepare_time,
+        "iterations": iterations,
+        "trajectory": result.trajectory.tolist(),
+        "via": "zenoh",
+        "planner": result.planner,
+        "session": result.session,
+    }
+
+
+def _error(episode: Episode, message: str) -> dict[str, Any]:
+    return {"job": "session", "item": asdict(episode), "error": message, "traceback": ""}
+
+
+def _run_world(
+    world: tuple[str, int],
+    episodes: Sequence[Episode],
+    cfg: EvalCfg,
+    zcfg: ZenohEvalCfg,
+    services: Services,
+    session: Any,
+    keys: Keys,
+) -> Iterator[dict[str, Any]]:
+    """Start a world and its oracle, run its episodes on the planners, stop them; outcomes."""
+    task, variation = world
+    wid, oracle = f"{task}-v{variation}", f"oracle-{task}-v{variation}"
+    started = time.perf_counter()
+    services.start(wid, ["world", "--id", wid, "--task", task, "--variation", str(variation)])
+    services.start(
+        oracle,
+        [
+            *("critic", "oracle", "--id", oracle, "--world", wid),
+            *("--wait", str(zcfg.startup_timeout), "--goal-tolerance", repr(cfg.goal_tolerance)),
+        ],
+    )
+    try:
+        services.wait_alive(session, keys, "world", wid, zcfg.startup_timeout)
+        services.wait_alive(session, keys, "critic", oracle, zcfg.startup_timeout)
+        prepare = [time.perf_counter() - started]
+        todo: queue.Queue[Episode] = queue.Queue()
+        for episode in episodes:
+            todo.put(episode)
+        outcomes: queue.Queue[dict[str, Any]] = queue.Queue()
+
+        def serve(planner: str) -> None:
+            while True:
+                try:
+                    episode = todo.get_nowait()
+                except queue.Empty:
+                    return
+                request = SolveRequest(
+                    wid, oracle, episode.method, cfg.budget, episode.seed, cfg.features
+                )
+                try:
+                    log = solve_remote(session, keys, request, planner, zcfg.session_timeout)
+                except Exception as err:  # reported as the episode's error; the rest go on
+                    outcomes.put({"error": _error(episode, f"{type(err).__name__}: {err}")})
+                    continue
+                assert log.result is not None
+                if failure(log.result.status):
+                    outcomes.put({"error": _error(episode, log.result.status)})
+                else:
+                    first = prepare.pop() if prepare else 0.0
+                    outcomes.put({"done": episode_record(episode, cfg, log, first)})
+
+        workers = [
+            threading.Thread(target=serve, args=(f"planner{i}",), daemon=True)
+            for i in range(zcfg.planners)
+        ]
+        for worker in workers:
+            worker.start()
+        for _ in episodes:
+            while True:
+                try:
+                    yield outcomes.get(timeout=0.5)
+                    break
+                except queue.Empty:
+                    services.check()
+    finally:
+        services.stop([wid, oracle])
+
+
+def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
+    """Run the episodes of cfg not yet in its records through services, then write the report."""
+    from clients.eval_report import write_report
+
+    start = time.perf_counter()
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    planned = plan_episodes(cfg)
+    path = cfg.out / RECORDS_FILE
+    done = load_records(path, planned, cfg)
+    todo = [e for e in planned if e.key not in done]
+    worlds: dict[tuple[str, int], list[Episode]] = {}
+    for episode in todo:
+        worlds.setdefault((episode.task, episode.variation), []).append(episode)
+    errors: list[dict] = []
+    bars = {"disable": not cfg.progress, "dynamic_ncols": True}
+    initial = len(planned) - len(todo)
+    if todo:
+        with (
+            running_services(cfg.out) as (services, session, keys),
+            tqdm(total=len(planned), initial=initial, unit="episode", **bars) as bar,
+            open(path, "a") as records,
+        ):
+            for i in range(zcfg.planners):
+                services.start(f"planner{i}", ["planner", "--id", f"planner{i}"])
+            for i in range(zcfg.planners):
+                services.wait_alive(session, keys, "planner", f"planner{i}", zcfg.startup_timeout)
+            for world, episodes in worlds.items():
+                bar.set_description(f"{world[0]} v{world[1]}")
+                for outcome in _run_world(world, episodes, cfg, zcfg, services, session, keys):
+                    if "done" in outcome:
+                        records.write(json.dumps(outcome["done"]) + "\n")
+                        records.flush()
+                    else:
+                        errors.append(outcome["error"])
+                        with open(cfg.out / ERRORS_FILE, "a") as err_file:
+                            err_file.write(json.dumps(outcome["error"]) + "\n")
+                        bar.write(f"{outcome['error']['item']} failed: {outcome['error']['error']}")
+                    bar.update()
+    done = load_records(path, planned, cfg)
+    records_ = tuple(done[e.key] for e in planned if e.key in done)
+    summary = write_report(records_, cfg.tasks, cfg.methods, cfg.out)
+    return EvalResult(records_, summary, tuple(errors), len(todo), 0, time.perf_counter() - start)
