@@ -90,6 +90,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--budget", type=int, default=20, help="query budget N_q per episode (default 20)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--via",
+        choices=("inprocess", "zenoh"),
+        default="inprocess",
+        help="run episodes in worker processes (default) or as sessions of started services",
+    )
+    parser.add_argument(
+        "--planners", type=int, default=2, help="with --via zenoh: planner processes (default 2)"
+    )
     parser.set_defaults(func=main)
 
 
@@ -117,7 +126,12 @@ def main(args: argparse.Namespace) -> int:
         print(f"blind eval: {err}", file=sys.stderr)
         return 2
     try:
-        result = run_evaluation(cfg)
+        if args.via == "zenoh":
+            from clients.eval_zenoh import ZenohEvalCfg, run_zenoh_evaluation
+
+            result = run_zenoh_evaluation(cfg, ZenohEvalCfg(planners=args.planners))
+        else:
+            result = run_evaluation(cfg)
     except ValueError as err:
         print(f"blind eval: {err}", file=sys.stderr)
         return 2
