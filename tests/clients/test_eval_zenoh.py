@@ -1,0 +1,99 @@
+"""`blind eval --via zenoh`: the evaluation through world, oracle and planner processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from clients.eval_zenoh import ServiceDiedError, ZenohEvalCfg, run_zenoh_evaluation
+from clients.evaluation import RECORDS_FILE, EvalCfg, plan_episodes
+
+
+def leftovers(text: str) -> list[str]:
+    """Command lines of running processes that contain text."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if entry.name.isdigit() and text in cmdline:
+            found.append(cmdline)
+    return found
+
+
+def tiny(out: Path, task: str = "box") -> EvalCfg:
+    """Box, BLIND and TRAJOPT, one variation, one run."""
+    return EvalCfg(
+        out=out, tasks=(task,), methods=("blind", "trajopt"), variations=(0,), runs=1, workers=1
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_tiny_evaluation_via_zenoh_writes_the_report_and_resumes(tmp_path: Path) -> None:
+    cfg = tiny(tmp_path / "eval")
+    zcfg = ZenohEvalCfg(planners=2, session_timeout=120.0, startup_timeout=60.0)
+    result = run_zenoh_evaluation(cfg, zcfg)
+    assert result.errors == () and result.ran == 2
+    assert leftovers(f"blind-eval-{os.getpid()}") == [], "a service is still running"
+    for name in ("summary.json", "table1.md", "table2.md", "episodes.csv", "effort_success.png"):
+        assert (cfg.out / name).stat().st_size > 0, name
+    records = [json.loads(line) for line in (cfg.out / RECORDS_FILE).read_text().splitlines()]
+    planned = {e.key: e.seed for e in plan_episodes(cfg)}
+    assert {(r["task"], r["method"], r["variation"], r["run"]): r["seed"] for r in records} == (
+        planned
+    )
+    assert all(r["via"] == "zenoh" for r in records)
+    assert {r["planner"] for r in records} == {"planner0", "planner1"}, "sessions not spread"
+    blind = next(r for r in records if r["method"] == "blind")
+    assert blind["success"], f"Box nominal not solved via zenoh: {blind['status']}"
+    assert blind["iterations"][-1]["labels"] is None
+    assert len(blind["iterations"]) == blind["teaching_effort"]
+    summary = json.loads((cfg.out / "summary.json").read_text())
+    assert summary["box"]["blind"]["success_rate"] == 1.0
+
+    again = run_zenoh_evaluation(cfg, zcfg)
+    assert again.ran == 0 and again.summary == result.summary
+
+
+@pytest.mark.timeout(120)
+def test_a_world_that_cannot_start_stops_the_evaluation_and_its_services(tmp_path: Path) -> None:
+    cfg = tiny(tmp_path / "eval", task="no-such-task")
+    with pytest.raises(ServiceDiedError, match="no-such-task"):
+        run_zenoh_evaluation(cfg, ZenohEvalCfg(planners=1, startup_timeout=60.0))
+    assert leftovers(f"blind-eval-{os.getpid()}") == [], "a service is still running"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_ctrl_c_stops_every_service(tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    argv = [sys.executable, "-m", "clients.cli", "eval", "--via", "zenoh", "--tasks", "box"]
+    argv += ["--methods", "blind", "--variations", "1", "--runs", "1", "--out", str(out)]
+    child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 90.0
+        log = out / "logs" / "box-v0.log"
+        while not (log.exists() and "ready" in log.read_text()):
+            assert time.monotonic() < deadline and child.poll() is None, "the world never came up"
+            time.sleep(0.2)
+        child.send_signal(signal.SIGINT)
+        assert child.wait(60.0) != 0
+    finally:
+        child.kill()
+        child.wait()
+    assert leftovers(f"blind-eval-{child.pid}") == [], "a service is still running"
+    assert not (out / RECORDS_FILE).exists() or (out / RECORDS_FILE).read_text() == ""
+
+
+def test_bad_service_settings_are_refused() -> None:
+    with pytest.raises(ValueError, match="planners >= 1"):
+        ZenohEvalCfg(planners=0)
