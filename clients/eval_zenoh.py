@@ -6,10 +6,11 @@ processes, reviewed by the `blind critic oracle` of its world, all started here 
 on loopback (this process listens on a free `tcp/127.0.0.1` port, the children connect to it).
 Worlds are served one at a time: a `blind world` and its oracle per (task, variation).
 
-Records go to the same `episodes.jsonl` (resumable, `via: "zenoh"`) and the same report. What the
-services cannot give is missing from them: per iteration only `iteration`, `labels`,
-`bad_segments` and `critic` are kept (no oracle contacts, goal check, timings, weights or
-guidance path), and there is no `reward_graph`, so no reward plot. Graph methods plan their own
+Records go to the same `episodes.jsonl` (resumable, `via: "zenoh"`; a directory holding
+in-process records is refused) and the same report. What the services cannot give is missing
+from them: per iteration only `iteration`, `labels`, `bad_segments` and `critic` are kept (no
+oracle contacts, goal check, timings, weights or guidance path), and there is no `reward_graph`,
+so no reward plot. Graph methods plan their own
 G_exp from the session seed in the planner (the planner takes no experience file), so their
 numbers differ from the in-process ones, which share one G_exp per world. `wall_time` is the
 planner's session time (worker start, world fetch and critique round trips included);
@@ -272,6 +273,12 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
     planned = plan_episodes(cfg)
     path = cfg.out / RECORDS_FILE
     done = load_records(path, planned, cfg)
+    inprocess = sorted(key for key, rec in done.items() if rec.get("via") != "zenoh")
+    if inprocess:
+        raise ValueError(
+            f"{path} holds in-process records (first {inprocess[0]}, {len(inprocess)} in all); "
+            "their graph methods share one G_exp per world, sessions do not: use another --out"
+        )
     todo = [e for e in planned if e.key not in done]
     worlds: dict[tuple[str, int], list[Episode]] = {}
     for episode in todo:

@@ -94,6 +94,18 @@ def test_ctrl_c_stops_every_service(tmp_path: Path) -> None:
     assert not (out / RECORDS_FILE).exists() or (out / RECORDS_FILE).read_text() == ""
 
 
+def test_records_of_an_in_process_evaluation_are_not_resumed(tmp_path: Path) -> None:
+    cfg = tiny(tmp_path / "eval")
+    episode = plan_episodes(cfg)[0]
+    record = {"task": episode.task, "method": episode.method, "variation": episode.variation}
+    record |= {"run": episode.run, "seed": episode.seed, "features": cfg.features}
+    cfg.out.mkdir()
+    (cfg.out / RECORDS_FILE).write_text(json.dumps({**record, "budget": cfg.budget}) + "\n")
+    with pytest.raises(ValueError, match="in-process records"):
+        run_zenoh_evaluation(cfg, ZenohEvalCfg())
+    assert not (cfg.out / "logs").exists(), "services started for a refused evaluation"
+
+
 def test_bad_service_settings_are_refused() -> None:
     with pytest.raises(ValueError, match="planners >= 1"):
         ZenohEvalCfg(planners=0)
