@@ -158,9 +158,14 @@ def failure(result_status: str) -> bool:
 def episode_record(
     episode: Episode, cfg: EvalCfg, log: SessionLog, prepare_time: float
 ) -> dict[str, Any]:
-    """The evaluation record of an episode run as a session, in the in-process record's form."""
+    """The evaluation record of an episode run as a session, in the in-process record's form.
+
+    The wire's stand-ins for "none" (effort = candidates shown, an empty trajectory, length 0)
+    become None again, as in `EpisodeResult`.
+    """
     result = log.result
     assert result is not None
+    approved = result.trajectory.tolist() if len(result.trajectory) else None
     iterations = [
         {
             "iteration": c.iteration,
@@ -180,12 +185,12 @@ def episode_record(
         "budget": cfg.budget,
         "success": result.success,
         "status": result.status,
-        "teaching_effort": result.teaching_effort,
-        "path_length": result.path_length,
+        "teaching_effort": result.teaching_effort if result.accepted else None,
+        "path_length": result.path_length if approved is not None else None,
         "wall_time": result.wall_time,
         "prepare_time": prepare_time,
         "iterations": iterations,
-        "trajectory": result.trajectory.tolist(),
+        "trajectory": approved,
         "via": "zenoh",
         "planner": result.planner,
         "session": result.session,

@@ -57,6 +57,9 @@ def test_tiny_evaluation_via_zenoh_writes_the_report_and_resumes(tmp_path: Path)
     assert blind["success"], f"Box nominal not solved via zenoh: {blind['status']}"
     assert blind["iterations"][-1]["labels"] is None
     assert len(blind["iterations"]) == blind["teaching_effort"]
+    trajopt = next(r for r in records if r["method"] == "trajopt")
+    if not trajopt["success"]:  # as in-process: nothing approved, nothing measured
+        assert trajopt["trajectory"] is trajopt["path_length"] is trajopt["teaching_effort"] is None
     summary = json.loads((cfg.out / "summary.json").read_text())
     assert summary["box"]["blind"]["success_rate"] == 1.0
 
