@@ -15,6 +15,7 @@ G_exp from the session seed in the planner (the planner takes no experience file
 numbers differ from the in-process ones, which share one G_exp per world. `wall_time` is the
 planner's session time (worker start, world fetch and critique round trips included);
 `prepare_time` is the world's and oracle's start-up, charged to the world's first episode.
+A service that dies ends the evaluation with ServiceDiedError; finished episodes stay recorded.
 """
 
 from __future__ import annotations
