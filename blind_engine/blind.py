@@ -32,8 +32,10 @@ class BlindCfg:
     estimate: str = "mean"
     #: feature set name of blind_engine.features.FEATURE_SETS
     features: str = DEFAULT_FEATURES
-    #: radial-basis centres of the "rbf" set
-    n_centres: int = 12
+    #: radial-basis centres of the "rbf" set; on Box v6-v19 (one run) 24 centres with the
+    #: paper's x, y, z beside them took 33 queries for the five solved in both, 12 centres 48,
+    #: the paper's set alone 44
+    n_centres: int = 24
     #: how G_exp is planned; n_trajectories is overridden per task by `trajectories`
     experience: ExperienceCfg = field(default_factory=ExperienceCfg)
     #: M per task (paper Sec. VI-A: 7 for Box, 10 for Stove); other tasks use experience's

@@ -2,9 +2,9 @@
 
 An edge is judged by the end-effector's straight path between its two nodes, sampled at a few
 points. Two sets: the paper's (end-effector position, plus for Box the share of the segment in
-unobserved space) and a richer one (radial-basis functions over end-effector positions plus the
-unknown share along and around the segment) that can mark a region bad without condemning a
-whole half-space, so it needs fewer critiques.
+unobserved space) and a richer one (the paper's position, radial-basis functions over
+end-effector positions, the unknown share along and around the segment) that can mark a region
+bad without condemning a whole half-space, so it needs fewer critiques.
 """
 
 from __future__ import annotations
@@ -84,9 +84,11 @@ class PaperFeatures:
 
 @dataclass(frozen=True, eq=False)
 class RbfFeatures:
-    """Gaussian bumps at centres spread over the nodes' end-effector positions, plus the unknown
-    share along the segment and within NEIGHBOURHOOD_RADIUS of it."""
+    """The paper's scaled position, Gaussian bumps at centres spread over the nodes' end-effector
+    positions, and the unknown share along the segment and within NEIGHBOURHOOD_RADIUS of it."""
 
+    #: the paper's scaled mean position (x, y, z), so this set holds the paper's as a subset
+    position: PaperFeatures
     #: bump centres, metres, shape (c, 3)
     centres: np.ndarray
     #: bump standard deviation, metres
@@ -96,18 +98,25 @@ class RbfFeatures:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """rbf0..rbf{c-1}, unknown, unknown_near."""
-        return (*(f"rbf{i}" for i in range(len(self.centres))), "unknown", "unknown_near")
+        """x, y, z, rbf0..rbf{c-1}, unknown, unknown_near."""
+        rbf = (f"rbf{i}" for i in range(len(self.centres)))
+        return (*self.position.names, *rbf, "unknown", "unknown_near")
 
     def __call__(self, ee_from: np.ndarray, ee_to: np.ndarray) -> np.ndarray:
-        """Mean bump activation along the segment (E, c), unknown share, unknown share nearby."""
+        """Scaled position (E, 3), mean bump activation along the segment (E, c), unknown share,
+        unknown share nearby."""
         points = segment_points(ee_from, ee_to)
         d2 = ((points[:, :, None, :] - self.centres[None, None]) ** 2).sum(axis=-1)
         rbf = np.exp(-0.5 * d2 / self.width**2).mean(axis=1)
         offsets = NEIGHBOURHOOD_RADIUS * np.vstack([np.eye(3), -np.eye(3)])
         around = (points[:, :, None, :] + offsets[None, None]).reshape(len(points), -1, 3)
         return np.column_stack(
-            [rbf, unknown_share(self.grid, points), unknown_share(self.grid, around)]
+            [
+                self.position(ee_from, ee_to),
+                rbf,
+                unknown_share(self.grid, points),
+                unknown_share(self.grid, around),
+            ]
         )
 
 
@@ -124,7 +133,7 @@ def farthest_points(points: np.ndarray, n: int) -> np.ndarray:
     return points[chosen]
 
 
-def _paper(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> FeatureMap:
+def _paper(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> PaperFeatures:
     lower, upper = points.min(axis=0), points.max(axis=0)
     upper = np.maximum(upper, lower + 1e-3)
     return PaperFeatures(lower=lower, upper=upper, grid=grid if task == "box" else None)
@@ -138,7 +147,8 @@ def _rbf(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> 
         width = float(np.median(d.min(axis=1)))
     else:
         width = 0.1
-    return RbfFeatures(centres=centres, width=max(width, 0.02), grid=grid)
+    position = _paper("", grid, points, n_centres)
+    return RbfFeatures(position=position, centres=centres, width=max(width, 0.02), grid=grid)
 
 
 FEATURE_SETS: dict[str, Callable[[str, OccupancyGrid, np.ndarray, int], FeatureMap]] = {

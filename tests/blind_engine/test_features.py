@@ -46,11 +46,15 @@ def test_paper_features_scale_position_and_measure_unknown_for_box_only() -> Non
 def test_rbf_features_are_local_and_see_unknown_nearby() -> None:
     grid = half_unknown_grid()
     rbf = make_features("rbf", "box", grid, POINTS, n_centres=4)
-    assert rbf.names[-2:] == ("unknown", "unknown_near") and len(rbf.names) == 6
+    assert rbf.names[:3] == ("x", "y", "z") and rbf.names[-2:] == ("unknown", "unknown_near")
+    assert len(rbf.names) == 9
     here = np.array([[0.1, 0.1, 0.1]])
     phi = rbf(here, here)
+    np.testing.assert_allclose(
+        phi[0, :3], make_features("paper", "box", grid, POINTS)(here, here)[0, :3]
+    )
     own = int(np.flatnonzero(np.all(rbf.centres == here, axis=1))[0])
-    assert phi[0, :4].argmax() == own and phi[0, own] == pytest.approx(1.0)
+    assert phi[0, 3:7].argmax() == own and phi[0, 3 + own] == pytest.approx(1.0)
     near_edge = np.array([[0.4, 0.5, 0.5]])
     assert rbf(near_edge, near_edge)[0, -2] == 0.0 and rbf(near_edge, near_edge)[0, -1] > 0.0
 
