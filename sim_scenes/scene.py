@@ -9,12 +9,12 @@ IK for every variation, collision-free (solids, hazards and self) in the full wo
 from __future__ import annotations
 
 import functools
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from blind_engine.robot_model import RobotSpec
 from sim_scenes.scene_spec import (
