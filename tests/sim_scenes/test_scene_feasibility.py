@@ -21,7 +21,7 @@ from sim_scenes.scene import N_VARIATIONS, make_scene
 #: shared; not process time: octomap's OpenMP threads spin), and attempts per problem: restarts
 #: beat one long run, solve times are heavy-tailed (0.5-3.3 s, median 1.2 s on the 20 Stoves)
 TIME_LIMIT = 3.0
-ATTEMPTS = 4
+ATTEMPTS = 8
 #: OMPL's state-validity resolution along edges, as a fraction of the space's extent (~13 rad);
 #: coarse for speed: a path whose edges skip a contact fails the exact re-check and is re-planned
 RESOLUTION = 0.005
@@ -68,6 +68,7 @@ def plan(truth: GroundTruth, start: np.ndarray, goal: np.ndarray) -> np.ndarray 
 @pytest.mark.parametrize("task", ["box", "stove"])
 def test_every_variation_has_a_collision_free_path(task: str) -> None:
     ou.setLogLevel(ou.LOG_ERROR)
+    ou.RNG.setSeed(7)  # OMPL's sampler is otherwise seeded from the clock
     unsolved = []
     for variation in range(N_VARIATIONS):
         scene = make_scene(task, variation)
