@@ -2,7 +2,10 @@
 
 Each moving robot sphere keeps d_s from the observed map at every waypoint and at interpolated
 configurations between waypoints, with a margin of half its motion to the neighbouring ones
-(swept spheres, so that nothing tunnels through a thin wall); links that may collide keep
+(swept spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves
+far get more interpolated configurations, so that the margin stays small however long the step
+(a margin fixed while linearising would otherwise demand clearance a long step cannot have,
+measured on Stove: 0.094 m in a 0.044 m slot); links that may collide keep
 `self_distance` at every waypoint. All configurations are handled at once: one batched
 kinematics call, one distance-field query, one self-collision query per evaluation.
 """
@@ -32,6 +35,9 @@ class Evaluation:
     """Kinematics and constraint values at one trajectory."""
 
     batch: KinematicsBatch
+    #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m], (M,)
+    seg: np.ndarray
+    alpha: np.ndarray
     #: signed distance of each moving sphere to the map at each checked configuration, (M, S')
     env: np.ndarray
     env_grad: np.ndarray
@@ -97,14 +103,6 @@ class TrajectoryConstraints:
     def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg) -> None:
         self.robot, self.field, self.cfg = robot, field, cfg
         self.kinematics, self.self_collision = robot_geometry(robot, cfg.spheres)
-        c = cfg
-        alpha = np.arange(c.substeps + 1) / (c.substeps + 1)
-        #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m]
-        self._seg = np.append(np.repeat(np.arange(c.n_steps), c.substeps + 1), c.n_steps - 1)
-        self._alpha = np.append(np.tile(alpha, c.n_steps), 1.0)
-        #: time of each configuration in steps from the start and from the goal
-        self._from_start = self._seg + self._alpha
-        self._from_goal = c.n_steps - self._from_start
         #: spheres that move with the group (the base's cannot avoid anything)
         self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
         self._moving_links, self._moving_link_of = np.unique(
@@ -113,10 +111,24 @@ class TrajectoryConstraints:
         #: seconds spent in kinematics and in distance queries, reset by the optimiser
         self.times = {"fk": 0.0, "distance": 0.0}
 
-    def configs(self, traj: np.ndarray) -> np.ndarray:
-        """Waypoints and interpolated configurations (M, dof), in order along the motion."""
-        a = self._alpha[:, None]
-        return (1 - a) * traj[self._seg] + a * traj[self._seg + 1]
+    def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
+        """Segment and interpolation weight (M,) of the checked configurations, in order along the
+        motion: at least `substeps` between waypoints, more where a moving sphere's chord is longer
+        than `sweep_step` (at most `max_substeps`), and the goal last."""
+        c = self.cfg
+        ends = waypoints.centres[:, self._moving]
+        chord = np.linalg.norm(np.diff(ends, axis=0), axis=2).max(axis=1)
+        n = np.clip(np.ceil(chord / c.sweep_step).astype(int) - 1, c.substeps, c.max_substeps) + 1
+        seg = np.append(np.repeat(np.arange(c.n_steps), n), c.n_steps - 1)
+        first = np.cumsum(n) - n
+        alpha = (np.arange(len(seg) - 1) - np.repeat(first, n)) / np.repeat(n, n)
+        return seg, np.append(alpha, 1.0)
+
+    @staticmethod
+    def configs(traj: np.ndarray, seg: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+        """Configurations (M, dof) interpolating waypoints seg and seg + 1 with weights alpha."""
+        a = alpha[:, None]
+        return (1 - a) * traj[seg] + a * traj[seg + 1]
 
     def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M, S') of the moving spheres to the map, and its gradient.
@@ -146,19 +158,24 @@ class TrajectoryConstraints:
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
         env, _ = self._env(batch, c.safe_distance + tol)
-        ramp_s, ramp_g = self._from_start[:, None], self._from_goal[:, None]
-        self._env_req = np.minimum.reduce(
-            [
-                np.full((len(self._seg), len(self._moving)), c.safe_distance),
-                env[0] - tol + c.safe_distance * ramp_s,
-                env[1] - tol + c.safe_distance * ramp_g,
-            ]
-        )
+        self._end_env = env - tol
         ends = self.self_collision.contacts(batch, np.inf)
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
-    def _swept_required(self, batch: KinematicsBatch) -> np.ndarray:
+    def _env_required(self, seg: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+        """d_s per configuration and moving sphere (M, S'), relaxed near a closer endpoint."""
+        c = self.cfg
+        from_start = (seg + alpha)[:, None]
+        return np.minimum.reduce(
+            [
+                np.full((len(seg), len(self._moving)), c.safe_distance),
+                self._end_env[0] + c.safe_distance * from_start,
+                self._end_env[1] + c.safe_distance * (c.n_steps - from_start),
+            ]
+        )
+
+    def _swept_required(self, batch: KinematicsBatch, base: np.ndarray) -> np.ndarray:
         """Required map distance per configuration and moving sphere, (M, S'), grown by half the
         sphere's displacement to its neighbouring configurations: by the field's 1-Lipschitz
         bound the sphere then keeps d_s along the whole motion between checked configurations,
@@ -167,8 +184,8 @@ class TrajectoryConstraints:
         step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
-        relaxed = self._env_req < self.cfg.safe_distance
-        return self._env_req + np.where(relaxed, 0.0, 0.5 * moved)
+        relaxed = base < self.cfg.safe_distance
+        return base + np.where(relaxed, 0.0, 0.5 * moved)
 
     def _self_required(self, key: np.ndarray) -> np.ndarray:
         """Required distance of self contacts: self_distance, or, for a pair already closer at
@@ -182,14 +199,20 @@ class TrajectoryConstraints:
         """Distances, required distances and violations at a trajectory (T+1, dof)."""
         c = self.cfg
         t0 = time.perf_counter()
-        batch = self.kinematics.evaluate(self.configs(traj))
+        waypoints = self.kinematics.evaluate(traj)
+        seg, alpha = self._layout(waypoints)
+        inner = np.flatnonzero(alpha > 0)
+        between = self.kinematics.evaluate(self.configs(traj, seg[inner], alpha[inner]))
+        at_waypoint = np.flatnonzero(alpha == 0)
+        at_waypoint = np.append(at_waypoint, len(seg) - 1)
+        batch = KinematicsBatch(*(np.empty((len(seg), *w.shape[1:])) for w in _fields(waypoints)))
+        for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
+            whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
-        env_req = self._swept_required(batch)
+        env_req = self._swept_required(batch, self._env_required(seg, alpha))
         env, grad = self._env(batch, float(env_req.max()) + c.margin)
-        every = c.substeps + 1
-        waypoints = KinematicsBatch(*(a[::every] for a in _fields(batch)))
         contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
-        contacts = dataclasses.replace(contacts, config=contacts.config * every)
+        contacts = dataclasses.replace(contacts, config=at_waypoint[contacts.config])
         self_req = self._self_required(contacts.key)
         t2 = time.perf_counter()
         self.times["fk"] += t1 - t0
@@ -199,11 +222,11 @@ class TrajectoryConstraints:
         per_group = np.zeros((c.n_steps, groups))
         np.maximum.at(
             per_group,
-            (self._seg[:, None], self._moving_link_of[None, :]),
+            (seg[:, None], self._moving_link_of[None, :]),
             np.maximum(env_req - env, 0.0),
         )
         slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_group, (self._seg[contacts.config], groups - 1), slf)
+        np.maximum.at(per_group, (seg[contacts.config], groups - 1), slf)
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
         # self contacts count as held within self_tolerance: the spheres are conservative by
         # 1-4 cm, and the body fields' gradients jump at voxel faces
@@ -211,6 +234,8 @@ class TrajectoryConstraints:
         worst = max(per_group[:, :-1].max(), step.max(), slf.max(initial=0.0) - allowance)
         return Evaluation(
             batch,
+            seg,
+            alpha,
             env,
             grad,
             env_req,
@@ -224,7 +249,7 @@ class TrajectoryConstraints:
     def rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> list[PenaltyRows]:
         """Collision, self-collision and step rows linearised at a trajectory."""
         c, kin = self.cfg, self.kinematics
-        configs = self.configs(traj)
+        configs = self.configs(traj, ev.seg, ev.alpha)
         t0 = time.perf_counter()
         inner = np.zeros(len(configs), dtype=bool)
         inner[1:-1] = True
@@ -246,6 +271,7 @@ class TrajectoryConstraints:
             np.concatenate([ev.env[m, k], sc.value]),
             np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
             configs,
+            ev,
             mu,
         )
         return [rows, self._step_rows(mu)]
@@ -273,12 +299,13 @@ class TrajectoryConstraints:
         value: np.ndarray,
         required: np.ndarray,
         configs: np.ndarray,
+        ev: Evaluation,
         mu: float,
     ) -> PenaltyRows:
         """value + grad . (q(m) - q0(m)) + s >= required, one row per contact; the rows of one
         segment and link (self contacts: one segment) share a slack, which keeps PIQP's
         multistage blocks small (one slack per row is ~3x slower)."""
-        seg, alpha = self._seg[m], self._alpha[m][:, None]
+        seg, alpha = ev.seg[m], ev.alpha[m][:, None]
         coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
         n = len(m)
         # aim half the tolerance inside, so that linearisation error does not leave a result

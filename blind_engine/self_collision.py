@@ -20,6 +20,11 @@ from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
 
 #: voxel size of the body fields, metres (the voxelisation adds at most half of it)
 BODY_RESOLUTION: float = 0.02
+#: free space around the body fields, metres: beyond it a field reads only a lower bound, which
+#: must clear the largest arm sphere (0.107 m, shoulder pan) plus self_distance and the
+#: linearisation margin, or a sphere above the base's field reads a false contact (at 0.1 m the
+#: shoulder pan read -0.025 m instead of 0.12 m on Stove v1)
+BODY_PADDING: float = 0.25
 #: random configurations sampled to find arm sphere pairs that can come close
 PAIR_SAMPLES: int = 1000
 #: arm sphere pairs never closer than this in the samples are not checked, metres
@@ -201,4 +206,4 @@ def _body_field(kinematics: SphereKinematics, joint: int, links: frozenset[int])
         gap = np.minimum(gap, distance_outside(g.geometry, inside))
     states = np.where(gap <= 0.5 * BODY_RESOLUTION, OCCUPIED, FREE).astype(np.uint8)
     grid = OccupancyGrid(lo, BODY_RESOLUTION, states.reshape(shape))
-    return DistanceField(grid, DistanceFieldCfg(padding=0.1))
+    return DistanceField(grid, DistanceFieldCfg(padding=BODY_PADDING))

@@ -41,8 +41,11 @@ class TrajOptCfg:
     margin: float = 0.05
     #: at most this many of them per link and configuration (the closest), for smaller QPs
     rows_per_link: int = 3
-    #: interpolated configurations checked between consecutive waypoints
+    #: interpolated configurations checked between consecutive waypoints: at least substeps,
+    #: more where a sphere moves more than sweep_step (m) between them, at most max_substeps
     substeps: int = 2
+    sweep_step: float = 0.02
+    max_substeps: int = 24
     #: largest step of any joint between consecutive waypoints, rad (m for the torso)
     max_step: float = 0.25
     #: initial, smallest and largest half-width of the trust region, rad (m for the torso)
@@ -74,10 +77,13 @@ class TrajOptCfg:
     spheres: SphereCfg = field(default_factory=SphereCfg)
 
     def __post_init__(self) -> None:
-        if self.n_steps < 2 or self.substeps < 0:
+        if self.n_steps < 2 or not 0 <= self.substeps <= self.max_substeps:
             raise ValueError(
-                f"need n_steps >= 2, substeps >= 0; got {self.n_steps}, {self.substeps}"
+                f"need n_steps >= 2, 0 <= substeps <= max_substeps; got {self.n_steps}, "
+                f"{self.substeps}, {self.max_substeps}"
             )
+        if self.sweep_step <= 0:
+            raise ValueError(f"need sweep_step > 0, got {self.sweep_step}")
         if not 0 < self.trust_min <= self.trust_init <= self.trust_max:
             raise ValueError(
                 f"need 0 < trust_min <= trust_init <= trust_max, got "
