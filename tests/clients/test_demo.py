@@ -6,28 +6,18 @@ import itertools
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 
-def leftovers(text: str) -> list[str]:
-    """Command lines of running processes that contain text."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if entry.name.isdigit() and text in cmdline:
-            found.append(cmdline)
-    return found
-
-
 @pytest.mark.slow
 @pytest.mark.timeout(400)
-def test_demo_solves_box_and_stops_everything(tmp_path: Path) -> None:
+def test_demo_solves_box_and_stops_everything(
+    tmp_path: Path, running_with: Callable[[str], list[int]]
+) -> None:
     out = tmp_path / "demo"
     done = subprocess.run(
         [sys.executable, "-m", "clients.cli", "demo", "--json", "--out", str(out)],
@@ -44,7 +34,7 @@ def test_demo_solves_box_and_stops_everything(tmp_path: Path) -> None:
     record = json.loads(Path(summary["record"]).read_text())
     assert record["result"]["session"] == summary["session"]
     prefix = done.stdout.split("key prefix ", 1)[1].split(",", 1)[0]
-    assert leftovers(prefix) == [], "a service of the demo is still running"
+    assert running_with(prefix) == [], "a service of the demo is still running"
     assert "services exited with" not in done.stdout, done.stdout
     assert summary["accepted"], f"Box nominal not solved: {summary['status']}"
     assert done.returncode == 0 and 1 <= summary["teaching_effort"] <= 20

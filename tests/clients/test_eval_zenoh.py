@@ -8,25 +8,13 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from clients.eval_zenoh import ServiceDiedError, ZenohEvalCfg, run_zenoh_evaluation
 from clients.evaluation import RECORDS_FILE, EvalCfg, plan_episodes
-
-
-def leftovers(text: str) -> list[str]:
-    """Command lines of running processes that contain text."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if entry.name.isdigit() and text in cmdline:
-            found.append(cmdline)
-    return found
 
 
 def tiny(out: Path, task: str = "box") -> EvalCfg:
@@ -38,12 +26,14 @@ def tiny(out: Path, task: str = "box") -> EvalCfg:
 
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_tiny_evaluation_via_zenoh_writes_the_report_and_resumes(tmp_path: Path) -> None:
+def test_tiny_evaluation_via_zenoh_writes_the_report_and_resumes(
+    tmp_path: Path, running_with: Callable[[str], list[int]]
+) -> None:
     cfg = tiny(tmp_path / "eval")
     zcfg = ZenohEvalCfg(planners=2, session_timeout=120.0, startup_timeout=60.0)
     result = run_zenoh_evaluation(cfg, zcfg)
     assert result.errors == () and result.ran == 2
-    assert leftovers(f"blind-eval-{os.getpid()}") == [], "a service is still running"
+    assert running_with(f"blind-eval-{os.getpid()}") == [], "a service is still running"
     for name in ("summary.json", "table1.md", "table2.md", "episodes.csv", "effort_success.png"):
         assert (cfg.out / name).stat().st_size > 0, name
     records = [json.loads(line) for line in (cfg.out / RECORDS_FILE).read_text().splitlines()]
@@ -68,16 +58,20 @@ def test_tiny_evaluation_via_zenoh_writes_the_report_and_resumes(tmp_path: Path)
 
 
 @pytest.mark.timeout(120)
-def test_a_world_that_cannot_start_stops_the_evaluation_and_its_services(tmp_path: Path) -> None:
+def test_a_world_that_cannot_start_stops_the_evaluation_and_its_services(
+    tmp_path: Path, running_with: Callable[[str], list[int]]
+) -> None:
     cfg = tiny(tmp_path / "eval", task="no-such-task")
     with pytest.raises(ServiceDiedError, match="no-such-task"):
         run_zenoh_evaluation(cfg, ZenohEvalCfg(planners=1, startup_timeout=60.0))
-    assert leftovers(f"blind-eval-{os.getpid()}") == [], "a service is still running"
+    assert running_with(f"blind-eval-{os.getpid()}") == [], "a service is still running"
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_ctrl_c_stops_every_service(tmp_path: Path) -> None:
+def test_ctrl_c_stops_every_service(
+    tmp_path: Path, running_with: Callable[[str], list[int]]
+) -> None:
     out = tmp_path / "eval"
     argv = [sys.executable, "-m", "clients.cli", "eval", "--via", "zenoh", "--tasks", "box"]
     argv += ["--methods", "blind", "--variations", "1", "--runs", "1", "--out", str(out)]
@@ -93,7 +87,7 @@ def test_ctrl_c_stops_every_service(tmp_path: Path) -> None:
     finally:
         child.kill()
         child.wait()
-    assert leftovers(f"blind-eval-{child.pid}") == [], "a service is still running"
+    assert running_with(f"blind-eval-{child.pid}") == [], "a service is still running"
     assert not (out / RECORDS_FILE).exists() or (out / RECORDS_FILE).read_text() == ""
 
 

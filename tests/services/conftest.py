@@ -4,26 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from clients.demo import spawn, stop
-
-
-def _running_with(text: str) -> list[int]:
-    """Pids of the processes whose command line contains text (read from /proc)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-            except OSError:
-                continue
-            if text in cmdline:
-                pids.append(int(entry.name))
-    return pids
 
 
 class Processes:
@@ -79,9 +65,3 @@ def processes(tmp_path: Path) -> Iterator[Processes]:
 def module_processes(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Processes]:
     """Processes shared by the tests of one module, stopped at its end."""
     yield from _stopped(tmp_path_factory.mktemp("processes"))
-
-
-@pytest.fixture(scope="session")
-def running_with() -> Callable[[str], list[int]]:
-    """The function giving the pids of processes whose command line holds a text."""
-    return _running_with
