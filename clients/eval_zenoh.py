@@ -20,7 +20,6 @@ A service that dies ends the evaluation with ServiceDiedError; finished episodes
 
 from __future__ import annotations
 
-import json
 import os
 import queue
 import signal
@@ -37,13 +36,13 @@ from tqdm import tqdm
 
 from clients.demo import free_port, spawn, stop
 from clients.evaluation import (
-    ERRORS_FILE,
     RECORDS_FILE,
     Episode,
     EvalCfg,
     EvalResult,
     load_records,
     plan_episodes,
+    record_outcomes,
 )
 from clients.solve_cmd import SessionLog, solve_remote
 from services.messages import SolveRequest
@@ -296,7 +295,6 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
         with (
             running_services(cfg.out) as (services, session, keys),
             tqdm(total=len(planned), initial=initial, unit="episode", **bars) as bar,
-            open(path, "a") as records,
         ):
             for i in range(zcfg.planners):
                 services.start(f"planner{i}", ["planner", "--id", f"planner{i}"])
@@ -304,16 +302,8 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
                 services.wait_alive(session, keys, "planner", f"planner{i}", zcfg.startup_timeout)
             for world, episodes in worlds.items():
                 bar.set_description(f"{world[0]} v{world[1]}")
-                for outcome in _run_world(world, episodes, cfg, zcfg, services, session, keys):
-                    if "done" in outcome:
-                        records.write(json.dumps(outcome["done"]) + "\n")
-                        records.flush()
-                    else:
-                        errors.append(outcome["error"])
-                        with open(cfg.out / ERRORS_FILE, "a") as err_file:
-                            err_file.write(json.dumps(outcome["error"]) + "\n")
-                        bar.write(f"{outcome['error']['item']} failed: {outcome['error']['error']}")
-                    bar.update()
+                outcomes = _run_world(world, episodes, cfg, zcfg, services, session, keys)
+                errors += record_outcomes(outcomes, path, cfg, bar, "")
     done = load_records(path, planned, cfg)
     records_ = tuple(done[e.key] for e in planned if e.key in done)
     summary = write_report(records_, cfg.tasks, cfg.methods, cfg.out)

@@ -13,7 +13,7 @@ import os
 import time
 import traceback
 import zlib
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
@@ -405,6 +405,27 @@ def _execute(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def record_outcomes(
+    outcomes: Iterable[dict], log: Path, cfg: EvalCfg, bar: tqdm, label: str
+) -> list[dict]:
+    """Append each finished outcome's record to `log` and each failure to the errors file, as
+    they arrive (so an interrupted run resumes); return the error entries."""
+    errors: list[dict] = []
+    with open(log, "a") as f:
+        for outcome in outcomes:
+            if "done" in outcome:
+                f.write(json.dumps(outcome["done"]) + "\n")
+                f.flush()
+            else:
+                error = outcome["error"]
+                errors.append(error)
+                with open(cfg.out / ERRORS_FILE, "a") as err_file:
+                    err_file.write(json.dumps(error) + "\n")
+                bar.write(f"{label}{error['item']} failed: {error['error']}")
+            bar.update()
+    return errors
+
+
 def _run_jobs(
     job: Callable[[Any, EvalCfg], dict],
     items: Sequence[Any],
@@ -412,22 +433,8 @@ def _run_jobs(
     log: Path,
     bar: tqdm,
 ) -> list[dict]:
-    """Run the jobs, appending each result to `log` as it finishes; return the error entries."""
-    errors: list[dict] = []
-    with open(log, "a") as f:
-        for outcome in _execute(job, items, cfg):
-            if "done" in outcome:
-                f.write(json.dumps(outcome["done"]) + "\n")
-                f.flush()
-            else:
-                errors.append(outcome["error"])
-                with open(cfg.out / ERRORS_FILE, "a") as err_file:
-                    err_file.write(json.dumps(outcome["error"]) + "\n")
-                bar.write(
-                    f"{job.__name__}{outcome['error']['item']} raised: {outcome['error']['error']}"
-                )
-            bar.update()
-    return errors
+    """Run the jobs in the worker pool, recording each outcome as it finishes."""
+    return record_outcomes(_execute(job, items, cfg), log, cfg, bar, job.__name__)
 
 
 @dataclass(frozen=True)
