@@ -152,40 +152,40 @@ class TrajectoryConstraints:
         """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
 
         A start or goal closer than d_s to the map cannot be moved; the required distance rises
-        from the endpoint's own distance by d_s per step away from it. Self contacts: see
+        from the endpoint's own distance to d_s over `endpoint_relax_steps`. Self contacts: see
         `_self_required`.
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
-        env, _ = self._env(batch, c.safe_distance + tol)
+        # exact up to d_s + margin, so that the cap never binds a sphere far from the map
+        env, _ = self._env(batch, c.safe_distance + c.margin)
         self._end_env = env - tol
         ends = self.self_collision.contacts(batch, np.inf)
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
-    def _env_required(self, seg: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-        """d_s per configuration and moving sphere (M, S'), relaxed near a closer endpoint."""
+    def _env_required(
+        self, batch: KinematicsBatch, seg: np.ndarray, alpha: np.ndarray
+    ) -> np.ndarray:
+        """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half
+        the sphere's displacement to its neighbouring configurations, so that by the field's
+        1-Lipschitz bound the sphere keeps d_s along the whole motion between checked
+        configurations, not only at them (continuous collision checking with swept spheres);
+        capped near an endpoint by the line rising from that endpoint's own distance."""
         c = self.cfg
-        from_start = (seg + alpha)[:, None]
-        return np.minimum.reduce(
-            [
-                np.full((len(seg), len(self._moving)), c.safe_distance),
-                self._end_env[0] + c.safe_distance * from_start,
-                self._end_env[1] + c.safe_distance * (c.n_steps - from_start),
-            ]
-        )
-
-    def _swept_required(self, batch: KinematicsBatch, base: np.ndarray) -> np.ndarray:
-        """Required map distance per configuration and moving sphere, (M, S'), grown by half the
-        sphere's displacement to its neighbouring configurations: by the field's 1-Lipschitz
-        bound the sphere then keeps d_s along the whole motion between checked configurations,
-        not only at them (continuous collision checking with swept spheres)."""
         centres = batch.centres[:, self._moving]
         step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
-        relaxed = base < self.cfg.safe_distance
-        return base + np.where(relaxed, 0.0, 0.5 * moved)
+        from_start = (seg + alpha)[:, None]
+        rate = c.safe_distance / c.endpoint_relax_steps
+        return np.minimum.reduce(
+            [
+                c.safe_distance + 0.5 * moved,
+                self._end_env[0] + rate * from_start,
+                self._end_env[1] + rate * (c.n_steps - from_start),
+            ]
+        )
 
     def _self_required(self, key: np.ndarray) -> np.ndarray:
         """Required distance of self contacts: self_distance, or, for a pair already closer at
@@ -209,7 +209,7 @@ class TrajectoryConstraints:
         for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
             whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
-        env_req = self._swept_required(batch, self._env_required(seg, alpha))
+        env_req = self._env_required(batch, seg, alpha)
         env, grad = self._env(batch, float(env_req.max()) + c.margin)
         contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
         contacts = dataclasses.replace(contacts, config=at_waypoint[contacts.config])

@@ -35,6 +35,10 @@ class TrajOptCfg:
     safe_distance: float = 0.03
     #: distance kept between links that may collide, metres (their spheres are conservative)
     self_distance: float = 0.01
+    #: near a start or goal closer than safe_distance to the map, the required distance rises
+    #: from the endpoint's own to safe_distance over this many steps (one step demanded 3 cm of
+    #: a shoulder that only the torso can lift: Stove, penalty limit 4-7 mm short)
+    endpoint_relax_steps: float = 5.0
     #: self_distance still counts as kept when missed by at most this, metres
     self_tolerance: float = 0.005
     #: pairs closer than the required distance plus this margin are linearised, metres
@@ -82,8 +86,11 @@ class TrajOptCfg:
                 f"need n_steps >= 2, 0 <= substeps <= max_substeps; got {self.n_steps}, "
                 f"{self.substeps}, {self.max_substeps}"
             )
-        if self.sweep_step <= 0:
-            raise ValueError(f"need sweep_step > 0, got {self.sweep_step}")
+        if self.sweep_step <= 0 or self.endpoint_relax_steps <= 0:
+            raise ValueError(
+                f"need sweep_step > 0 and endpoint_relax_steps > 0, got {self.sweep_step}, "
+                f"{self.endpoint_relax_steps}"
+            )
         if not 0 < self.trust_min <= self.trust_init <= self.trust_max:
             raise ValueError(
                 f"need 0 < trust_min <= trust_init <= trust_max, got "

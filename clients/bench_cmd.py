@@ -24,25 +24,11 @@ VIA_SPREAD: float = 0.6
 
 
 def world_grid(scene: Any, resolution: float = 0.025) -> Any:
-    """Every solid and hazard of a scene voxelised (voxels whose centre lies within half a voxel
-    of it are occupied): the map of a planner that sees the full world."""
-    from blind_engine.kinematics import distance_outside
-    from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
-    from sim_scenes.ground_truth import coal_geometry
-    from sim_scenes.observation import WORKSPACE_BOUNDS
+    """Every solid and hazard of a scene voxelised: the map of a planner that sees the full
+    world."""
+    from sim_scenes.voxels import geometry_grid
 
-    low = np.floor(np.asarray(WORKSPACE_BOUNDS[0]) / resolution) * resolution
-    high = np.ceil(np.asarray(WORKSPACE_BOUNDS[1]) / resolution) * resolution
-    shape = np.rint((high - low) / resolution).astype(int)
-    centres = low + (np.indices(shape).reshape(3, -1).T + 0.5) * resolution
-    occupied = np.zeros(len(centres), dtype=bool)
-    shapes = [(s.shape, s.size, s.pose) for s in scene.solids]
-    shapes += [("box", h.size, h.pose) for h in scene.hazards]
-    for kind, size, pose in shapes:
-        local = (centres - pose[:3, 3]) @ pose[:3, :3]
-        occupied |= distance_outside(coal_geometry(kind, size), local) < 0.4999 * resolution
-    states = np.where(occupied, OCCUPIED, FREE).astype(np.uint8).reshape(shape)
-    return OccupancyGrid(low, resolution, states)
+    return geometry_grid(scene, resolution, sensed_only=False, hazards=True)
 
 
 def _targets(planner: Any, trajectory: np.ndarray) -> list[Any]:

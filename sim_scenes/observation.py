@@ -40,6 +40,18 @@ def build_octomap(
     return bytes(tree.writeBinary())
 
 
+def grid_octomap(grid: OccupancyGrid) -> bytes:
+    """OctoMap `.bt` bytes holding a grid's occupied and free voxels (its unknown ones absent):
+    the map of a planner given the geometry rather than a scan of it."""
+    tree = octomap.OcTree(grid.resolution)
+    for state, occupied in ((OCCUPIED, True), (FREE, False)):
+        cells = np.argwhere(grid.states == state)
+        centres = grid.origin + (cells + 0.5) * grid.resolution
+        tree.updateNodes(np.ascontiguousarray(centres, dtype=np.float64), occupied, lazy_eval=True)
+    tree.updateInnerOccupancy()
+    return bytes(tree.writeBinary())  # octomap prunes the tree as it writes it
+
+
 @dataclass(frozen=True, eq=False)
 class Observation:
     """One depth scan fused into an OctoMap, as the planner receives it."""

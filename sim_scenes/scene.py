@@ -113,6 +113,7 @@ def task_from_mapping(data: Mapping[str, Any]) -> TaskSpec:
             moves=moves,
             hinges=hinges,
             seed=int(data.get("seed", 0)),
+            sensing=data.get("sensing", "camera"),
         )
     except KeyError as err:
         raise SceneError(f"task description {data.get('name', '?')!r} lacks key {err}") from err
@@ -204,6 +205,7 @@ def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
         goal_q=goal_q,
         start_pose=start_pose,
         goal_pose=goal_pose,
+        sensing=spec.sensing,
     )
 
 

@@ -15,6 +15,10 @@ from scipy.spatial.transform import Rotation
 
 Shape = Literal["box", "cylinder"]
 SHAPES: tuple[str, ...] = ("box", "cylinder")
+#: where a task's map comes from: "camera", one depth scan of the sensed solids from the head
+#: (Box); "geometry", the sensed solids given as voxels (Stove: the paper gives the planner the
+#: kitchen's meshes, Sec. VI-A, and only the heat cannot be sensed)
+SENSING: tuple[str, ...] = ("camera", "geometry")
 
 
 def pose_matrix(position: np.ndarray, rpy_deg: np.ndarray = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -239,8 +243,14 @@ class TaskSpec:
     hinges: tuple[Hinge, ...] = ()
     #: seed of the variation sampler (variation v uses the stream (seed, v))
     seed: int = 0
+    #: what the planner's map comes from (one of SENSING)
+    sensing: str = "camera"
 
     def __post_init__(self) -> None:
+        if self.sensing not in SENSING:
+            raise ValueError(
+                f"task {self.name!r}: sensing must be one of {SENSING}, got {self.sensing!r}"
+            )
         names = [s.name for s in self.solids] + [h.name for h in self.hazards]
         if len(set(names)) != len(names):
             raise ValueError(f"task {self.name!r}: solid and hazard names must be unique: {names}")
@@ -275,8 +285,12 @@ class Scene:
     start_pose: np.ndarray
     #: gripper pose at the goal, 4x4
     goal_pose: np.ndarray
+    #: what the planner's map comes from (one of SENSING)
+    sensing: str = "camera"
 
     def __post_init__(self) -> None:
+        if self.sensing not in SENSING:
+            raise ValueError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
         object.__setattr__(self, "solids", tuple(self.solids))
         object.__setattr__(self, "hazards", tuple(self.hazards))
         object.__setattr__(self, "head", (float(self.head[0]), float(self.head[1])))

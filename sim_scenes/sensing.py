@@ -15,7 +15,8 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from sim_scenes.observation import RESOLUTION, Observation, build_octomap
+from blind_engine.occupancy import OCCUPIED
+from sim_scenes.observation import RESOLUTION, Observation, build_octomap, grid_octomap
 from sim_scenes.robot import CAMERA_FRAME, planning_spec
 from sim_scenes.scene_spec import Scene
 
@@ -126,11 +127,17 @@ def observe(
 
     Rays with no return within range insert nothing (that space stays unknown, as with a real
     depth camera). Range noise (if `cfg.camera.range_noise` > 0) is drawn from `rng`, which is
-    then required. The same inputs always give byte-identical observations.
+    then required. A scene whose sensing is "geometry" is not scanned: its map holds every sensed
+    solid's voxels as occupied and the rest of the workspace as free. The same inputs always give
+    byte-identical observations.
     """
     cam = cfg.camera
     q = scene.start_q if q is None else np.asarray(q, dtype=float)
     pose = camera_pose(scene, q)
+    if scene.sensing == "geometry":
+        if sensor is not None:
+            raise ValueError(f"task {scene.task!r} is given its geometry; it takes no sensor")
+        return _given_geometry(scene, cfg.resolution, pose, seq, stamp)
     sensor = RaycastSensor(scene, cam) if sensor is None else sensor
     ranges = sensor.ranges(pose)
     if cam.range_noise > 0:
@@ -154,3 +161,19 @@ def observe(
         "points": int(keep.sum()),
     }
     return Observation(octo, pose, cfg.resolution, seq, stamp, metadata)
+
+
+def _given_geometry(
+    scene: Scene, resolution: float, pose: np.ndarray, seq: int, stamp: float
+) -> Observation:
+    """The map of a task given its geometry: sensed solids occupied, the rest free."""
+    from sim_scenes.voxels import geometry_grid
+
+    grid = geometry_grid(scene, resolution, sensed_only=True, hazards=False)
+    metadata = {
+        "task": scene.task,
+        "variation": scene.variation,
+        "sensor": "geometry",
+        "points": int(np.count_nonzero(grid.states == OCCUPIED)),
+    }
+    return Observation(grid_octomap(grid), pose, resolution, seq, stamp, metadata)
