@@ -1,7 +1,8 @@
 """The grid task model of the baselines ([9] extended to 3-D): cells of a workspace grid.
 
 Cells are cubes of `resolution` over the end effector's start and goal positions widened by
-`margin`, minus cells whose centre is within `clearance` of an observed obstacle. Cells are
+`margin` (widened a cell at a time, up to `max_margin`, while the start cannot reach the goal
+inside it), minus cells whose centre is within `clearance` of an observed obstacle. Cells are
 26-connected, and an edge u -> v is kept only if it brings the goal nearer along the grid
 (Dijkstra distance over the 26-connected free cells) by at least `progress` times its length,
 so the model is a DAG in which every cell reaches the goal (its Dijkstra predecessor makes
@@ -31,11 +32,18 @@ class GridCfg:
     resolution: float = 0.1
     #: extent added on every side of the start/goal bounding box, metres
     margin: float = 0.3
+    #: largest margin tried when the start cannot reach the goal within `margin`, metres; Stove
+    #: (dishwasher to sink) connects only from 0.4 (variations 0-7, none at 0.3), Box at 0.3
+    max_margin: float = 1.0
     #: cells whose centre is closer than this to an observed obstacle are left out, metres
     clearance: float = 0.05
     #: an edge must bring the goal at least this share of its length nearer; 0.5 keeps paths
     #: within twice the grid distance (shorter chains: faster DP, fewer wandering paths)
     progress: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (self.resolution > 0 and 0 <= self.margin <= self.max_margin):
+            raise ValueError(f"need resolution > 0 and 0 <= margin <= max_margin, got {self}")
 
 
 _OFFSETS = np.array([d for d in itertools.product((-1, 0, 1), repeat=3) if any(d)])
@@ -56,10 +64,47 @@ def grid_task_model(
     Nodes: the free cells, then start, then goal. The start links to the cells within one cell
     diagonal of its position, those cells to the goal likewise; no edges enter the start.
     """
-    res = cfg.resolution
     p_start, p_goal = start_pose[:3, 3], goal_pose[:3, 3]
-    lo = np.minimum(p_start, p_goal) - cfg.margin
-    n = np.maximum(np.ceil((np.maximum(p_start, p_goal) + cfg.margin - lo) / res).astype(int), 1)
+    margin = cfg.margin
+    while True:
+        cells = _grid_dag(field, p_start, p_goal, margin, cfg)
+        if cells is not None:
+            break
+        if margin + cfg.resolution > cfg.max_margin + 1e-9:
+            raise ValueError(
+                f"the goal {p_goal} cannot be reached from the start {p_start} on the grid "
+                f"within a margin of {cfg.max_margin} m"
+            )
+        margin += cfg.resolution
+    src, dst, positions = cells
+    n_live = len(positions)
+    fmap = make_features(positions)
+    configs = np.full((n_live, len(start)), np.nan)
+    configs[-2], configs[-1] = start, goal
+    return TaskModel(
+        positions=positions,
+        rotations=None,
+        configs=configs,
+        times=None,
+        src=src,
+        dst=dst,
+        features=fmap(positions[src], positions[dst]),
+        feature_names=fmap.names,
+        edge_length=np.linalg.norm(positions[dst] - positions[src], axis=1),
+        length_weight=length_weight,
+        start=n_live - 2,
+        goal=n_live - 1,
+    )
+
+
+def _grid_dag(
+    field: DistanceField, p_start: np.ndarray, p_goal: np.ndarray, margin: float, cfg: GridCfg
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(src, dst, positions) of the goal-descending cell DAG in the box widened by margin, or
+    None when the start cannot reach the goal in it."""
+    res = cfg.resolution
+    lo = np.minimum(p_start, p_goal) - margin
+    n = np.maximum(np.ceil((np.maximum(p_start, p_goal) + margin - lo) / res).astype(int), 1)
     idx = np.indices(n).reshape(3, -1).T
     centres = lo + (idx + 0.5) * res
     keep = field.distance(centres) >= cfg.clearance
@@ -89,35 +134,17 @@ def grid_task_model(
         shape=(m + 1, m + 1),
     )
     dist = dijkstra(links, directed=True, indices=m)[:m]
-    down = (dist[u] - dist[v] >= cfg.progress * step) & np.isfinite(dist[u])
-    src = np.concatenate([u[down], near_goal, np.full(len(near_start), m)])
-    dst = np.concatenate([v[down], np.full(len(near_goal), m + 1), near_start])
-    positions = np.vstack([centres, p_start, p_goal])
     # cells that cannot reach the goal (isolated pockets of free space) are dropped
     live = np.append(np.isfinite(dist), [True, True])
     if not live[near_start].any():
-        raise ValueError(
-            f"the goal {p_goal} cannot be reached from the start {p_start} on the grid"
-        )
+        return None
+    both = live[u] & live[v]
+    u, v, step = u[both], v[both], step[both]
+    down = dist[u] - dist[v] >= cfg.progress * step
+    src = np.concatenate([u[down], near_goal, np.full(len(near_start), m)])
+    dst = np.concatenate([v[down], np.full(len(near_goal), m + 1), near_start])
+    positions = np.vstack([centres, p_start, p_goal])
     ok = live[src] & live[dst]
     src, dst = src[ok], dst[ok]
     renumber = np.cumsum(live) - 1
-    src, dst, positions = renumber[src], renumber[dst], positions[live]
-    n_live = len(positions)
-    fmap = make_features(positions)
-    configs = np.full((n_live, len(start)), np.nan)
-    configs[-2], configs[-1] = start, goal
-    return TaskModel(
-        positions=positions,
-        rotations=None,
-        configs=configs,
-        times=None,
-        src=src,
-        dst=dst,
-        features=fmap(positions[src], positions[dst]),
-        feature_names=fmap.names,
-        edge_length=np.linalg.norm(positions[dst] - positions[src], axis=1),
-        length_weight=length_weight,
-        start=n_live - 2,
-        goal=n_live - 1,
-    )
+    return renumber[src], renumber[dst], positions[live]

@@ -72,3 +72,18 @@ def test_start_inside_an_obstacle_is_rejected() -> None:
             0.05,
             GridCfg(resolution=0.05, margin=0.3, clearance=0.1),
         )
+
+
+def test_margin_widens_until_the_start_reaches_the_goal() -> None:
+    model, _ = build(GridCfg(resolution=0.1, margin=0.3, max_margin=1.0))
+    # within 0.3 m the wall (y < 1.0) cuts the box; the widened grid goes round its end
+    assert model.positions[:, 1].max() > 1.0
+    path = bellman_ford_path(model, model.reward(np.zeros(model.features.shape[1])))
+    assert model.positions[list(path), 1].max() > 1.0
+    with pytest.raises(ValueError, match=r"within a margin of 0\.3 m"):
+        build(GridCfg(resolution=0.1, margin=0.3, max_margin=0.3))
+
+
+def test_grid_cfg_rejects_a_margin_above_its_maximum() -> None:
+    with pytest.raises(ValueError, match="max_margin"):
+        GridCfg(margin=0.5, max_margin=0.4)
