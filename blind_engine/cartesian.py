@@ -57,12 +57,6 @@ class CartesianPlanner:
         self.kin, self.field, self.lower, self.upper = kinematics, field, lower, upper
         self.cfg = cfg or CartesianCfg()
 
-    def clearance(self, q: np.ndarray) -> float:
-        """Smallest signed distance of the robot's spheres to the observed obstacles, metres."""
-        batch = self.kin.evaluate(q[None])
-        sd = self.field.distance(batch.centres[0]) - self.kin.spheres.radius
-        return float(sd.min())
-
     def ik(
         self,
         q0: np.ndarray,
@@ -76,7 +70,13 @@ class CartesianPlanner:
         q = q0.copy()
         radius = self.kin.spheres.radius
         best_q, best_err = q.copy(), np.inf
+        # farther than this, the field's lower bound decides every comparison below
+        near = c.safe_distance + float(radius.max())
         for _ in range(c.iterations):
+            batch = self.kin.evaluate(q[None])
+            sd, grad = self.field.query(batch.centres[0], near)
+            gap = sd - radius
+            clear = float(gap.min())
             p, R, jac = self.kin.ee_pose(q)
             e = position - p
             J = jac[:3]
@@ -89,22 +89,20 @@ class CartesianPlanner:
                 e = np.concatenate([e, c.orientation_weight * w])
                 J = np.vstack([J, c.orientation_weight * jac[3:]])
             err = float(np.linalg.norm(e[:3]))
-            if err < best_err and self.clearance(q) >= 0:
+            if err < best_err and clear >= 0:
                 best_q, best_err = q.copy(), err
-            if err < c.tolerance and self.clearance(q) >= c.safe_distance:
+            if err < c.tolerance and clear >= c.safe_distance:
                 break
             pinv = J.T @ np.linalg.inv(J @ J.T + c.damping**2 * np.eye(len(e)))
             dq = pinv @ e
             null = np.eye(len(q)) - pinv @ J
             if posture is not None:
                 dq += null @ (c.posture_gain * (posture - q))
-            batch = self.kin.evaluate(q[None])
-            sd, grad = self.field.query(batch.centres[0])
-            near = np.flatnonzero(sd - radius < c.safe_distance)
-            if len(near):
-                jp = self.kin.point_jacobians(batch, np.zeros(len(near), dtype=int), near)
-                missing = c.safe_distance - (sd[near] - radius[near])
-                push = np.einsum("k,ka,kad->d", c.push_gain * missing, grad[near], jp)
+            close = np.flatnonzero(gap < c.safe_distance)
+            if len(close):
+                jp = self.kin.point_jacobians(batch, np.zeros(len(close), dtype=int), close)
+                missing = c.safe_distance - gap[close]
+                push = np.einsum("k,ka,kad->d", c.push_gain * missing, grad[close], jp)
                 dq += null @ push
             scale = max(1.0, np.abs(dq).max() / c.max_step)
             q = np.clip(q + dq / scale, self.lower, self.upper)
