@@ -33,7 +33,8 @@ class GridCfg:
     #: extent added on every side of the start/goal bounding box, metres
     margin: float = 0.3
     #: largest margin tried when the start cannot reach the goal within `margin`, metres; Stove
-    #: (dishwasher to sink) connects only from 0.4 (variations 0-7, none at 0.3), Box at 0.3
+    #: (dishwasher to sink) connects only from 0.4 (none of variations 0-7 at 0.3; all 20 build,
+    #: ~1000 cells), Box at 0.3
     max_margin: float = 1.0
     #: cells whose centre is closer than this to an observed obstacle are left out, metres
     clearance: float = 0.05
