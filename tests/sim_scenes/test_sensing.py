@@ -92,3 +92,22 @@ def test_stove_hot_region_is_seen_through_never_occupied() -> None:
             near_solid = np.any([inside(occupied, s, 0.03) for s in sensed], axis=0)
             assert not np.any(in_hazard & ~near_solid), (variation, hazard.name)
             assert np.any(inside(grid.centres(grid.states == FREE), hazard)), "not in view"
+
+
+def test_stove_is_given_its_geometry_inside_the_dishwasher_too() -> None:
+    scene = make_scene("stove", 1)
+    obs = observe(scene)
+    grid = obs.to_grid()
+    assert obs.metadata["sensor"] == "geometry"
+    assert not np.any(grid.states == UNKNOWN)
+    # the rack, which no head camera sees inside the dishwasher, is mapped; the heat is not
+    assert grid.state_at(scene.solid("dishwasher_rack").pose[:3, 3]) == OCCUPIED
+    for hazard in scene.hazards:
+        assert grid.state_at(hazard.pose[:3, 3]) == FREE
+    assert observe(scene).octomap == obs.octomap
+
+
+def test_a_given_geometry_takes_no_sensor() -> None:
+    scene = make_scene("stove", 0)
+    with pytest.raises(ValueError, match="takes no sensor"):
+        observe(scene, sensor=object())
