@@ -146,14 +146,15 @@ def build_experience(
     """CreateGexp for a problem: M solves on its observed map (build_experience_graph).
 
     Problem 0 is the task's own, solved by plain TrajOpt. TrajOpt's smoothness cost is convex,
-    so from any initialisation it falls back to the same line wherever the observed map leaves
-    room; problems j >= 1 therefore start from the task's start with joint noise (start_noise,
-    torso_noise)
-    and ask Guided TrajOpt to pass the gripper through a workspace via point at mid-trajectory
-    (uniform in the box around the start and goal gripper positions widened by via_margin,
-    with via_above from the higher of the two up)
-    and through a pre-grasp pose above the goal (goal orientation, height drawn from
-    pregrasp) at pregrasp_time, before the task's goal; unreachable targets stay unmet.
+    so where the observed map leaves room it falls back to the same line from any
+    initialisation; problems j >= 1 therefore start from the task's start with joint noise
+    (start_noise, torso_noise) and ask Guided TrajOpt to pass the gripper through a workspace via
+    point at mid-trajectory (uniform in the box around the start and goal gripper positions
+    widened by via_margin, with via_above from the higher of the two up) and through a pre-grasp
+    pose above the goal (goal orientation, height drawn from pregrasp) at pregrasp_time, before
+    the task's goal; unreachable targets stay unmet. Where obstacles make several local optima
+    (the Stove's kitchen) the initialisation picks one, so each problem starts from TRAJOPT's
+    random via-point trajectory.
     """
     return plan_experience(World(robot, problem.grid, cfg), problem, rng)
 
@@ -184,7 +185,8 @@ def plan_experience(world: World, problem: Problem, rng: np.random.Generator) ->
                 orientation_weight=1.0,
             ),
         ]
-        result = world.planner.solve(start, problem.goal, targets)
+        init = random_initial_trajectory(start, problem.goal, n, robot.lower, robot.upper, g)
+        result = world.planner.solve(start, problem.goal, targets, init)
         return result.trajectory if result.success else None
 
     return build_experience_graph(plan, world.ee_poses, cfg.blind.experience_for(problem.task), rng)
