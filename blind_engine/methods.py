@@ -127,6 +127,13 @@ class World:
         self.planner = GuidedTrajOpt(robot, self.field, cfg.trajopt)
         self.kinematics = self.planner.kinematics
 
+    def clearance(self, q: np.ndarray) -> float:
+        """Least signed distance (m) of the robot's moving spheres to the map at q (8,)."""
+        s = self.kinematics.spheres
+        moving = s.joint > 0
+        centres = self.kinematics.evaluate(np.asarray(q, dtype=float)[None]).centres[0, moving]
+        return float((self.field.distance(centres) - s.radius[moving]).min())
+
     def ee_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """End-effector positions (n, 3) and rotations (n, 3, 3) at configurations (n, 8)."""
         poses = [self.kinematics.ee_pose(q)[:2] for q in np.atleast_2d(qs)]
@@ -148,7 +155,8 @@ def build_experience(
     Problem 0 is the task's own, solved by plain TrajOpt. TrajOpt's smoothness cost is convex,
     so where the observed map leaves room it falls back to the same line from any
     initialisation; problems j >= 1 therefore start from the task's start with joint noise
-    (start_noise, torso_noise) and ask Guided TrajOpt to pass the gripper through a workspace via
+    (start_noise, torso_noise; none where that start would be nearer the map than the task's
+    start and d_s) and ask Guided TrajOpt to pass the gripper through a workspace via
     point at mid-trajectory (uniform in the box around the start and goal gripper positions
     widened by via_margin, with via_above from the higher of the two up) and through a pre-grasp
     pose above the goal (goal orientation, height drawn from pregrasp) at pregrasp_time, before
@@ -169,12 +177,15 @@ def plan_experience(world: World, problem: Problem, rng: np.random.Generator) ->
     noise = np.full(robot.dof, cfg.start_noise)
     noise[0] = cfg.torso_noise
     n = cfg.trajopt.n_steps
+    keep_clear = min(world.clearance(problem.start), cfg.trajopt.safe_distance)
 
     def plan(j: int, g: np.random.Generator) -> np.ndarray | None:
         if j == 0:
             result = world.planner.solve(problem.start, problem.goal)
             return result.trajectory if result.success else None
         start = np.clip(problem.start + g.normal(0.0, noise), robot.lower, robot.upper)
+        if world.clearance(start) < keep_clear:
+            start = problem.start  # the noise would push the arm into what the map holds
         above = goal_pose[:3, 3] + np.array([0.0, 0.0, g.uniform(*cfg.pregrasp)])
         targets = [
             PoseTarget(step=n // 2, position=g.uniform(lower, upper)),
