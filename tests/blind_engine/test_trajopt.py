@@ -72,6 +72,23 @@ def test_wall_is_passed_with_safe_distance_on_every_segment(robot: RobotSpec) ->
     assert np.abs(np.diff(result.trajectory, axis=0)).max() <= cfg.max_step + 1e-6
 
 
+def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(robot: RobotSpec) -> None:
+    """A start 5 mm from a wall (the wall moved 0.28 m towards the gripper): the arm may stay
+    that near at first and keeps d_s from `endpoint_relax_steps` steps on."""
+    cfg = TrajOptCfg()
+    centre = walls.WALL_CENTRE + np.array([0.0, 0.28, 0.0])
+    goal = walls.START + np.array([0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    planner = TrajOpt(robot, DistanceField(walls.wall_grid(centre)), cfg)
+    result = planner.solve(walls.START, goal)
+    assert result.success, result.status
+    wall = coal.CollisionObject(coal.Box(*walls.WALL_SIZE), coal.Transform3s(np.eye(3), centre))
+    start_clearance = clearance(robot, result.trajectory[:2], wall, per_step=1)
+    assert 0.0 < start_clearance < cfg.safe_distance
+    assert clearance(robot, result.trajectory, wall) >= start_clearance - 1e-3
+    later = result.trajectory[int(np.ceil(cfg.endpoint_relax_steps)) :]
+    assert clearance(robot, later, wall) >= cfg.safe_distance - 1e-3
+
+
 @pytest.mark.slow
 def test_box_map_is_cleared_but_an_unsensed_face_is_hit() -> None:
     scene = make_scene("box", 0)
