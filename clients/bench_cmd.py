@@ -16,11 +16,9 @@ import numpy as np
 METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
 #: guidance targets taken from a collision-free trajectory (5-10 in the issue)
 N_TARGETS: int = 7
-#: initialisations tried by TrajOpt on the full world before a variation counts as infeasible
-FULL_WORLD_ATTEMPTS: int = 8
-#: the full world's random initialisations pass a via-point this close to the joint-space
-#: midpoint of start and goal, rad (m for the torso)
-VIA_SPREAD: float = 0.6
+#: initialisations tried by TrajOpt on the full world before a variation counts as infeasible:
+#: the straight line, then random via-points as TRAJOPT's (Stove v0-v9: 8 of 10 solved within 8)
+FULL_WORLD_ATTEMPTS: int = 12
 
 
 def world_grid(scene: Any, resolution: float = 0.025) -> Any:
@@ -99,15 +97,14 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     randomised, cpu = _timed(seen.solve, start, goal, init)
     out["trajopt_random"] = _record(randomised, safe(randomised.trajectory), cpu)
     # the world is feasible if TrajOpt that sees all of it finds a safe motion from one of a few
-    # initialisations (straight line, then via-points near the midpoint); time and iterations
-    # are those of the last attempt
-    middle = (start + goal) / 2
-    lower = np.maximum(robot.lower, middle - VIA_SPREAD)
-    upper = np.minimum(robot.upper, middle + VIA_SPREAD)
+    # initialisations (straight line, then random via-points); time and iterations are those of
+    # the last attempt
     for attempt in range(FULL_WORLD_ATTEMPTS):
         init = None
         if attempt:
-            init = random_initial_trajectory(start, goal, seen.cfg.n_steps, lower, upper, rng)
+            init = random_initial_trajectory(
+                start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
+            )
         world, cpu = _timed(full.solve, start, goal, init)
         world_safe = world.success and safe(world.trajectory)
         if world_safe:
