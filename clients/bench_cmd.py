@@ -17,7 +17,7 @@ METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "traj
 #: guidance targets taken from a collision-free trajectory (5-10 in the issue)
 N_TARGETS: int = 7
 #: initialisations tried by TrajOpt on the full world before a variation counts as infeasible:
-#: the straight line, then random via-points as TRAJOPT's (Stove v0-v9: 8 of 10 solved within 8)
+#: the straight line, then random via-points as TRAJOPT's (Stove: 14 of 20 variations solved)
 FULL_WORLD_ATTEMPTS: int = 12
 
 
