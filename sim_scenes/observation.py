@@ -40,6 +40,18 @@ def build_octomap(
     return bytes(tree.writeBinary())
 
 
+def voxel_block(
+    bounds: tuple[tuple[float, float, float], tuple[float, float, float]], resolution: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index (3,) of the first voxel and shape (3,) of the voxels, aligned to multiples of
+    `resolution`, that cover `bounds`: one alignment for maps decoded and maps voxelised."""
+    low = np.floor(np.asarray(bounds[0], dtype=float) / resolution + 1e-9)
+    high = np.ceil(np.asarray(bounds[1], dtype=float) / resolution - 1e-9)
+    if np.any(high <= low):
+        raise ValueError(f"bounds must have min < max on every axis, got {bounds!r}")
+    return low.astype(np.int64), (high - low).astype(np.int64)
+
+
 def grid_octomap(grid: OccupancyGrid) -> bytes:
     """OctoMap `.bt` bytes holding a grid's occupied and free voxels (its unknown ones absent):
     the map of a planner given the geometry rather than a scan of it."""
@@ -95,11 +107,7 @@ class Observation:
     ) -> OccupancyGrid:
         """The OctoMap as a FREE / OCCUPIED / UNKNOWN grid over `bounds` (voxels aligned to it)."""
         res = self.resolution
-        low = np.floor(np.asarray(bounds[0], dtype=float) / res + 1e-9)
-        high = np.ceil(np.asarray(bounds[1], dtype=float) / res - 1e-9)
-        if np.any(high <= low):
-            raise ValueError(f"bounds must have min < max on every axis, got {bounds!r}")
-        shape = (high - low).astype(np.int64)
+        low, shape = voxel_block(bounds, res)
         states = np.full(tuple(shape), UNKNOWN, dtype=np.uint8)
         tree = self.tree()
         threshold = tree.getOccupancyThres()
@@ -108,9 +116,7 @@ class Observation:
             for leaf in tree.begin_leafs()
         ]
         table = np.array(leaves, dtype=float).reshape(-1, 5)
-        cells = np.rint((table[:, :3] - table[:, 3:4] / 2) / res).astype(np.int64) - low.astype(
-            np.int64
-        )
+        cells = np.rint((table[:, :3] - table[:, 3:4] / 2) / res).astype(np.int64) - low
         widths = np.rint(table[:, 3] / res).astype(np.int64)
         values = np.where(table[:, 4] > threshold, OCCUPIED, FREE).astype(np.uint8)
         # most leaves are single voxels: write those at once, loop over the merged (pruned) ones

@@ -8,7 +8,7 @@ import numpy as np
 from blind_engine.kinematics import distance_outside
 from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
 from sim_scenes.ground_truth import coal_geometry
-from sim_scenes.observation import RESOLUTION, WORKSPACE_BOUNDS
+from sim_scenes.observation import RESOLUTION, WORKSPACE_BOUNDS, voxel_block
 from sim_scenes.scene_spec import Scene
 
 
@@ -22,9 +22,8 @@ def geometry_grid(
 ) -> OccupancyGrid:
     """A FREE / OCCUPIED grid over `bounds`: a voxel is occupied when its centre lies within half
     a voxel of a solid (only the sensed ones if `sensed_only`) or, if `hazards`, of a hazard."""
-    low = np.floor(np.asarray(bounds[0]) / resolution + 1e-9) * resolution
-    high = np.ceil(np.asarray(bounds[1]) / resolution - 1e-9) * resolution
-    shape = np.rint((high - low) / resolution).astype(int)
+    index, shape = voxel_block(bounds, resolution)
+    low = index * resolution
     occupied = np.zeros(shape, dtype=bool)
     shapes = [(s.shape, s) for s in scene.solids if s.sensed or not sensed_only]
     if hazards:
