@@ -164,6 +164,17 @@ class TrajectoryConstraints:
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
+    def _relaxed(
+        self, wanted: float, end: np.ndarray, from_start: np.ndarray, rate: float
+    ) -> np.ndarray:
+        """A required distance `wanted`, capped by the lines rising at `rate` per step from the
+        start's and the goal's own distances `end` (2, ...): what an endpoint already closer than
+        `wanted` must reach along the motion. `from_start` (steps) broadcasts against end[0]."""
+        n = self.cfg.n_steps
+        return np.minimum(
+            np.minimum(wanted, end[0] + rate * from_start), end[1] + rate * (n - from_start)
+        )
+
     def _env_required(
         self, batch: KinematicsBatch, seg: np.ndarray, alpha: np.ndarray
     ) -> np.ndarray:
@@ -177,23 +188,21 @@ class TrajectoryConstraints:
         step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
-        from_start = (seg + alpha)[:, None]
+        swept = c.safe_distance + 0.5 * moved
         rate = c.safe_distance / c.endpoint_relax_steps
-        return np.minimum.reduce(
-            [
-                c.safe_distance + 0.5 * moved,
-                self._end_env[0] + rate * from_start,
-                self._end_env[1] + rate * (c.n_steps - from_start),
-            ]
+        return np.minimum(
+            swept, self._relaxed(c.safe_distance, self._end_env, (seg + alpha)[:, None], rate)
         )
 
-    def _self_required(self, key: np.ndarray) -> np.ndarray:
-        """Required distance of self contacts: self_distance, or, for a pair already closer at
-        the start or goal (the spheres overlap conservatively at some rest poses), its distance
-        there less self_distance: it may not get much closer anywhere along the motion."""
+    def _self_required(self, key: np.ndarray, from_start: np.ndarray) -> np.ndarray:
+        """Required distance of self contacts (K,) at `from_start` steps along the motion:
+        self_distance, relaxed like the map's near an endpoint where the pair is closer (the
+        spheres overlap conservatively at some rest poses; the Stove start has an upper arm 3 mm
+        from the torso, which a flat allowance of self_distance let the motion cut into)."""
         d = self.cfg.self_distance
-        end = self._self_end[:, key].min(axis=0)
-        return np.where(end < d, end - d, d)
+        return self._relaxed(
+            d, self._self_end[:, key], from_start, d / self.cfg.endpoint_relax_steps
+        )
 
     def evaluate(self, traj: np.ndarray) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof)."""
@@ -213,7 +222,7 @@ class TrajectoryConstraints:
         env, grad = self._env(batch, float(env_req.max()) + c.margin)
         contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
         contacts = dataclasses.replace(contacts, config=at_waypoint[contacts.config])
-        self_req = self._self_required(contacts.key)
+        self_req = self._self_required(contacts.key, (seg + alpha)[contacts.config])
         t2 = time.perf_counter()
         self.times["fk"] += t1 - t0
         self.times["distance"] += t2 - t1

@@ -89,6 +89,30 @@ def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(robot: Ro
     assert clearance(robot, later, wall) >= cfg.safe_distance - 1e-3
 
 
+def test_links_nearly_touching_at_the_start_may_not_get_closer(robot: RobotSpec) -> None:
+    """Stove variation 3's start has the upper arm 3 mm from the torso (their conservative
+    spheres overlap). Along the motion the pair must stay at least as far apart as there and
+    reach self_distance within `endpoint_relax_steps` (a flat allowance of self_distance let
+    TrajOpt cut 2 mm into the torso)."""
+    cfg = TrajOptCfg()
+    start = np.array([0.1123, -1.464, 1.2952, -0.6464, -1.4133, 0.7269, 0.0752, -0.5606])
+    goal = np.array([0.386, -0.0669, 0.2785, -1.2065, -1.3692, 0.8832, 1.7156, 1.1281])
+    free = OccupancyGrid(np.zeros(3), 0.05, np.full((10, 10, 10), FREE, dtype=np.uint8))
+    constraints = TrajOpt(robot, DistanceField(free), cfg).constraints
+    constraints.prepare(start, goal)
+    ev = constraints.evaluate(np.linspace(start, goal, cfg.n_steps + 1))
+    contacts, step = ev.contacts, ev.seg[ev.contacts.config] + ev.alpha[ev.contacts.config]
+    first = step == 0
+    pairs = zip(contacts.key[first], contacts.value[first], strict=True)
+    close = {int(k): v for k, v in pairs if v < cfg.self_distance}
+    assert close, "the start should have overlapping spheres"
+    for key, value in close.items():
+        mine = contacts.key == key
+        rate = cfg.self_distance / cfg.endpoint_relax_steps
+        wanted = np.minimum(cfg.self_distance, value + rate * step[mine])
+        np.testing.assert_allclose(ev.self_req[mine], wanted, atol=cfg.constraint_tol)
+
+
 @pytest.mark.slow
 def test_box_map_is_cleared_but_an_unsensed_face_is_hit() -> None:
     scene = make_scene("box", 0)
