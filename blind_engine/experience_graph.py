@@ -218,13 +218,17 @@ def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.n
     return times, (1 - frac) * trajectory[i] + frac * trajectory[i + 1]
 
 
+class NoExperienceError(RuntimeError):
+    """Every problem of G_exp failed: the world leaves the graph methods nothing to plan on."""
+
+
 def build_experience_graph(
     plan: TrajectoryPlanner, ee_poses: EePoses, cfg: ExperienceCfg, rng: np.random.Generator
 ) -> ExperienceGraph:
     """CreateGexp (Algorithm 1, line 2): M trajectories of problems near the task's, by `plan`.
 
     Attempt j gets its own child generator; a failed attempt is replaced by the next j, up to
-    M * attempts_per_trajectory attempts; RuntimeError if none succeeds. Each trajectory is
+    M * attempts_per_trajectory attempts; NoExperienceError if none succeeds. Each trajectory is
     cut into cfg.waypoints interior waypoints (its start and goal are the task model's).
     """
     found: list[np.ndarray] = []
@@ -236,7 +240,7 @@ def build_experience_graph(
         if trajectory is not None:
             found.append(np.asarray(trajectory, dtype=float))
     if not found:
-        raise RuntimeError(f"no trajectory of G_exp was found in {attempts} attempts")
+        raise NoExperienceError(f"no trajectory of G_exp was found in {attempts} attempts")
     times, configs, ids = [], [], []
     for j, trajectory in enumerate(found):
         t, q = discretise(trajectory, cfg.waypoints)

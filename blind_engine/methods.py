@@ -35,6 +35,7 @@ from blind_engine.critique import Accept, Candidate, Critic
 from blind_engine.distance_field import DistanceField
 from blind_engine.experience_graph import (
     ExperienceGraph,
+    NoExperienceError,
     TaskModel,
     build_experience_graph,
     task_model,
@@ -243,6 +244,21 @@ class GuidedFollower:
         )
 
 
+def no_experience_result(name: str, cfg: MethodCfg, reason: str) -> EpisodeResult:
+    """A graph method's outcome in a world where G_exp could not be planned: nothing to show
+    the critic, a failure counted at the budget."""
+    return EpisodeResult(
+        success=False,
+        status=f"no experience graph: {reason}",
+        teaching_effort=cfg.blind.budget,
+        trajectory=None,
+        path_length=None,
+        records=(),
+        method=name,
+        features=cfg.blind.features,
+    )
+
+
 @dataclass(frozen=True)
 class LoopMethod:
     """A method on Algorithm 1's loop: a task model, a motion generator and a reward learner."""
@@ -267,7 +283,10 @@ class LoopMethod:
             return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
 
         if self.model == "graph":
-            graph = problem.experience or plan_experience(world, problem, rng)
+            try:
+                graph = problem.experience or plan_experience(world, problem, rng)
+            except NoExperienceError as err:
+                return no_experience_result(self.name, self.cfg, str(err))
             model = task_model(
                 graph, problem.start, problem.goal, start_pose, goal_pose, features, c.length_weight
             )

@@ -150,7 +150,9 @@ def main(args: argparse.Namespace) -> int:
     )
     if result.errors:
         skipped = (
-            f", {result.skipped} episodes skipped for want of a G_exp" if result.skipped else ""
+            f", {result.skipped} episodes skipped as their G_exp build raised"
+            if result.skipped
+            else ""
         )
         print(
             f"{len(result.errors)} jobs raised{skipped} (see {cfg.out}/errors.jsonl); "

@@ -155,7 +155,10 @@ def render_diagnostics(records: Sequence[Record]) -> str:
     for (task, method), recs in sorted(groups.items()):
         statuses = Counter(r["status"] for r in recs)
         contacts = Counter(
-            c for r in recs if not r["success"] for c in r["iterations"][-1].get("contacts", ())
+            c
+            for r in recs
+            if not r["success"] and r["iterations"]
+            for c in r["iterations"][-1].get("contacts", ())
         )
         lines.append(
             f"| {task} | {method} | {len(recs)} | "

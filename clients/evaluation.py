@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from blind_engine.blind import BlindCfg, IterationRecord
 from blind_engine.critique import Accept, Candidate, Critique
-from blind_engine.experience_graph import ExperienceGraph, task_model
+from blind_engine.experience_graph import ExperienceGraph, NoExperienceError, task_model
 from blind_engine.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
 from blind_engine.methods import (
     METHOD_NAMES,
@@ -36,6 +36,7 @@ from blind_engine.methods import (
     Problem,
     build_experience,
     make_method,
+    no_experience_result,
 )
 from blind_engine.occupancy import OccupancyGrid
 from blind_engine.robot_model import RobotSpec
@@ -221,8 +222,15 @@ def experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
     return cfg.out / EXPERIENCE_DIR / f"{task}_v{variation}_s{cfg.seed}.npz"
 
 
+def no_experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
+    """Where the evaluation notes why a world's G_exp could not be planned: its graph methods'
+    episodes are failures, on resume too."""
+    return experience_path(cfg, task, variation).with_suffix(".none")
+
+
 def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str, Any]:
-    """Plan G_exp of a world (Algorithm 1, line 2) from the world's own seed and save it.
+    """Plan G_exp of a world (Algorithm 1, line 2) from the world's own seed and save it, or
+    note why it could not be planned.
 
     Every graph method and run on the world reuses it, as Algorithm 1 allows reuse of G_exp in
     the same world; the file makes it the same in every worker and on resume.
@@ -232,21 +240,25 @@ def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str,
     seed = world_seed(cfg.seed, task, variation)
     start = time.perf_counter()
     problem = Problem(world.scene.start_q, world.scene.goal_q, world.grid, task)
-    graph = build_experience(world.robot, problem, method_cfg(cfg), np.random.default_rng(seed))
-    build_time = time.perf_counter() - start
     path = experience_path(cfg, task, variation)
     path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        graph = build_experience(world.robot, problem, method_cfg(cfg), np.random.default_rng(seed))
+    except NoExperienceError as err:
+        graph, path, content = None, no_experience_path(cfg, task, variation), str(err).encode()
+    else:
+        content = graph.to_npz_bytes()
     partial = path.with_suffix(f".{os.getpid()}.part")
-    partial.write_bytes(graph.to_npz_bytes())
+    partial.write_bytes(content)
     partial.replace(path)
     return {
         "task": task,
         "variation": variation,
         "seed": seed,
-        "build_time": build_time,
+        "build_time": time.perf_counter() - start,
         "world_time": world.prepare_time,
-        "nodes": len(graph.configs),
-        "trajectories": len(graph.trajectories),
+        "nodes": 0 if graph is None else len(graph.configs),
+        "trajectories": 0 if graph is None else len(graph.trajectories),
     }
 
 
@@ -254,6 +266,26 @@ def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str,
 def load_experience(path: Path) -> ExperienceGraph:
     """A saved G_exp, read once per worker process."""
     return ExperienceGraph.from_npz_bytes(path.read_bytes())
+
+
+def experience_planned(cfg: EvalCfg, task: str, variation: int) -> bool:
+    """Whether a world's G_exp was planned: saved, or noted as impossible."""
+    return (
+        experience_path(cfg, task, variation).exists()
+        or no_experience_path(cfg, task, variation).exists()
+    )
+
+
+def experience_of(
+    cfg: EvalCfg, task: str, variation: int
+) -> tuple[ExperienceGraph | None, str | None]:
+    """A world's G_exp, planned first if no worker has, or None and why it cannot be planned."""
+    if not experience_planned(cfg, task, variation):
+        build_experience_file((task, variation), cfg)
+    path = experience_path(cfg, task, variation)
+    if path.exists():
+        return load_experience(path), None
+    return None, no_experience_path(cfg, task, variation).read_text()
 
 
 class VerdictLog:
@@ -330,19 +362,19 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     world = prepare_world(episode.task, episode.variation)
     prepare_time = world.prepare_time if prepare_world.cache_info().misses > misses else 0.0
     method = make_method(episode.method, world.robot, mcfg)
-    graph = None
+    graph, reason = None, None
     if uses_experience(method):
         start = time.perf_counter()
-        path = experience_path(cfg, episode.task, episode.variation)
-        if not path.exists():
-            build_experience_file((episode.task, episode.variation), cfg)
-        graph = load_experience(path)
+        graph, reason = experience_of(cfg, episode.task, episode.variation)
         prepare_time += time.perf_counter() - start
     scene = world.scene
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
-    problem = Problem(scene.start_q, scene.goal_q, world.grid, episode.task, graph)
     start = time.perf_counter()
-    result = method.run(problem, critic, np.random.default_rng(episode.seed))
+    if reason is None:
+        problem = Problem(scene.start_q, scene.goal_q, world.grid, episode.task, graph)
+        result = method.run(problem, critic, np.random.default_rng(episode.seed))
+    else:
+        result = no_experience_result(episode.method, mcfg, reason)
     wall_time = time.perf_counter() - start
     record: dict[str, Any] = {
         "task": episode.task,
@@ -450,7 +482,8 @@ class EvalResult:
     errors: tuple[dict, ...]
     #: episodes run now (the rest came from the records of an earlier run)
     ran: int
-    #: episodes not run because their world's G_exp could not be planned (see errors)
+    #: episodes not run because planning their world's G_exp raised (see errors; a G_exp that
+    #: no TrajOpt solve yields makes its episodes failures, not skipped ones)
     skipped: int
     #: wall time of this call, seconds
     wall_time: float
@@ -475,7 +508,7 @@ def run_evaluation(cfg: EvalCfg) -> EvalResult:
         {(e.task, e.variation) for e in todo if e.method in graph_methods},
         key=lambda w: (cfg.tasks.index(w[0]), w[1]),
     )
-    worlds = [w for w in worlds if not experience_path(cfg, *w).exists()]
+    worlds = [w for w in worlds if not experience_planned(cfg, *w)]
     bars = {"disable": not cfg.progress, "dynamic_ncols": True}
     with tqdm(total=len(worlds), unit="G_exp", desc="experience graphs", **bars) as bar:
         errors = _run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar)

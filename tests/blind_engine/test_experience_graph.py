@@ -8,6 +8,7 @@ import pytest
 from blind_engine.experience_graph import (
     ExperienceCfg,
     ExperienceGraph,
+    NoExperienceError,
     TaskModel,
     build_experience_graph,
     discretise,
@@ -101,7 +102,7 @@ def test_failed_plans_are_retried_and_all_failures_raise() -> None:
     def never(j: int, rng: np.random.Generator) -> None:
         return None
 
-    with pytest.raises(RuntimeError, match="no trajectory"):
+    with pytest.raises(NoExperienceError, match="no trajectory"):
         build_experience_graph(never, toy_ee, cfg, rng)
 
 

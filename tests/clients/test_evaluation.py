@@ -15,6 +15,7 @@ from clients.evaluation import (
     EvalResult,
     episode_seed,
     load_records,
+    no_experience_path,
     plan_episodes,
     run_evaluation,
 )
@@ -157,6 +158,23 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
     }
     assert "| Graph (BLIND) |" in (out / "table1.md").read_text()
     assert "| TRAJOPT | n/a |" in (out / "table2.md").read_text()
+
+
+def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_path) -> None:
+    """Where no TrajOpt solve yields a G_exp (noted by an earlier run), BLIND's episode is a
+    failure counted at the budget, not a skipped one; TRAJOPT still runs there."""
+    cfg = EvalCfg(out=tmp_path, workers=1, **TINY)
+    marker = no_experience_path(cfg, "box", 0)
+    marker.parent.mkdir(parents=True)
+    marker.write_text("no trajectory of G_exp was found in 21 attempts")
+    result = run_evaluation(cfg)
+    assert not result.errors and result.ran == 2 and result.skipped == 0
+    blind = next(r for r in result.records if r["method"] == "blind")
+    assert not blind["success"] and blind["teaching_effort"] == cfg.budget
+    assert blind["status"] == "no experience graph: no trajectory of G_exp was found in 21 attempts"
+    assert blind["iterations"] == [] and blind["trajectory"] is None
+    assert result.summary["box"]["blind"]["episodes"] == 1
+    assert not (tmp_path / "experience" / "box_v0_s0.npz").exists()
 
 
 @pytest.mark.slow
