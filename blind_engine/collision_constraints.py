@@ -220,8 +220,9 @@ class TrajectoryConstraints:
         t1 = time.perf_counter()
         env_req = self._env_required(batch, seg, alpha)
         env, grad = self._env(batch, float(env_req.max()) + c.margin)
-        contacts = self.self_collision.contacts(waypoints, c.self_distance + c.margin)
-        contacts = dataclasses.replace(contacts, config=at_waypoint[contacts.config])
+        # self contacts at every checked configuration, as the map's: a finger swept 2.5 cm
+        # through the base between two waypoints that each kept self_distance (Stove)
+        contacts = self.self_collision.contacts(batch, c.self_distance + c.margin)
         self_req = self._self_required(contacts.key, (seg + alpha)[contacts.config])
         t2 = time.perf_counter()
         self.times["fk"] += t1 - t0

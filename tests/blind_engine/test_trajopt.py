@@ -16,7 +16,7 @@ from blind_engine.robot_model import RobotSpec
 from blind_engine.trajopt import TrajOpt, TrajOptCfg, random_initial_trajectory
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec
-from sim_scenes.scene import make_scene
+from sim_scenes.scene import custom_scene, make_scene
 from sim_scenes.sensing import observe
 
 
@@ -111,6 +111,22 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(robot: RobotSpec)
         rate = cfg.self_distance / cfg.endpoint_relax_steps
         wanted = np.minimum(cfg.self_distance, value + rate * step[mine])
         np.testing.assert_allclose(ev.self_req[mine], wanted, atol=cfg.constraint_tol)
+
+
+def test_self_contact_between_waypoints_is_a_violation(robot: RobotSpec) -> None:
+    """Two waypoints whose fingers clear the base by 1-3 cm, with the fingers 2.5 cm inside it
+    halfway (a Stove TRAJOPT solution): the motion between them violates self_distance."""
+    a = np.array([0.386, -0.9163, 1.1932, 1.1517, -0.4759, -0.2653, 1.4629, -1.1221])
+    b = np.array([0.386, -0.6677, 1.304, 1.3021, -0.2259, -0.3252, 1.6245, -1.0827])
+    truth = GroundTruth(custom_scene((), a, b))
+    assert truth.is_free(a) and truth.is_free(b) and truth.check_motion(a, b)
+    cfg = TrajOptCfg()
+    half = cfg.n_steps // 2
+    traj = np.vstack([np.repeat([a], half + 1, axis=0), np.repeat([b], cfg.n_steps - half, axis=0)])
+    free = OccupancyGrid(np.zeros(3), 0.05, np.full((10, 10, 10), FREE, dtype=np.uint8))
+    constraints = TrajOpt(robot, DistanceField(free), cfg).constraints
+    constraints.prepare(traj[0], traj[-1])
+    assert constraints.evaluate(traj).worst > cfg.self_distance
 
 
 @pytest.mark.slow
