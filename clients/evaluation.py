@@ -420,7 +420,7 @@ def _execute(
     job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
 ) -> Iterator[dict[str, Any]]:
     """Outcomes of job(item, cfg) as they finish, from cfg.workers processes (or this one)."""
-    if cfg.workers == 1 or len(items) == 1:
+    if cfg.workers == 1 or len(items) <= 1:
         for item in items:
             yield _attempt(job, item, cfg)
         return

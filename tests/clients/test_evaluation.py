@@ -187,7 +187,7 @@ def test_workers_and_resume_reproduce_the_summary(tiny, tmp_path) -> None:
     path = tmp_path / "episodes.jsonl"
     first = path.read_text().splitlines()[0]
     path.write_text(first + "\n" + first[:30])
-    resumed = run_evaluation(EvalCfg(out=tmp_path, workers=1, **TINY))
+    resumed = run_evaluation(EvalCfg(out=tmp_path, workers=2, **TINY))
     assert resumed.ran == 1 and len(path.read_text().splitlines()) == 2
     assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
     assert run_evaluation(EvalCfg(out=tmp_path, workers=1, **TINY)).ran == 0
