@@ -164,20 +164,18 @@ class TrajectoryConstraints:
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
-    def _relaxed(
-        self, wanted: float, end: np.ndarray, from_start: np.ndarray, rate: float
-    ) -> np.ndarray:
-        """A required distance `wanted`, capped by the lines rising at `rate` per step from the
-        start's and the goal's own distances `end` (2, ...): what an endpoint already closer than
-        `wanted` must reach along the motion. `from_start` (steps) broadcasts against end[0]."""
-        n = self.cfg.n_steps
+    def _relaxed(self, wanted: float, end: np.ndarray, from_start: np.ndarray) -> np.ndarray:
+        """A required distance `wanted`, capped by the lines rising from the start's and the
+        goal's own distances `end` (2, ...) to `wanted` over `endpoint_relax_steps`: what an
+        endpoint already closer than `wanted` must reach along the motion. `from_start` (steps)
+        broadcasts against end[0]."""
+        c = self.cfg
+        rate = wanted / c.endpoint_relax_steps
         return np.minimum(
-            np.minimum(wanted, end[0] + rate * from_start), end[1] + rate * (n - from_start)
+            np.minimum(wanted, end[0] + rate * from_start), end[1] + rate * (c.n_steps - from_start)
         )
 
-    def _env_required(
-        self, batch: KinematicsBatch, seg: np.ndarray, alpha: np.ndarray
-    ) -> np.ndarray:
+    def _env_required(self, batch: KinematicsBatch, from_start: np.ndarray) -> np.ndarray:
         """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half
         the sphere's displacement to its neighbouring configurations, so that by the field's
         1-Lipschitz bound the sphere keeps d_s along the whole motion between checked
@@ -189,20 +187,14 @@ class TrajectoryConstraints:
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
         swept = c.safe_distance + 0.5 * moved
-        rate = c.safe_distance / c.endpoint_relax_steps
-        return np.minimum(
-            swept, self._relaxed(c.safe_distance, self._end_env, (seg + alpha)[:, None], rate)
-        )
+        return np.minimum(swept, self._relaxed(c.safe_distance, self._end_env, from_start[:, None]))
 
     def _self_required(self, key: np.ndarray, from_start: np.ndarray) -> np.ndarray:
         """Required distance of self contacts (K,) at `from_start` steps along the motion:
         self_distance, relaxed like the map's near an endpoint where the pair is closer (the
         spheres overlap conservatively at some rest poses; the Stove start has an upper arm 3 mm
         from the torso, which a flat allowance of self_distance let the motion cut into)."""
-        d = self.cfg.self_distance
-        return self._relaxed(
-            d, self._self_end[:, key], from_start, d / self.cfg.endpoint_relax_steps
-        )
+        return self._relaxed(self.cfg.self_distance, self._self_end[:, key], from_start)
 
     def evaluate(self, traj: np.ndarray) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof)."""
@@ -218,12 +210,13 @@ class TrajectoryConstraints:
         for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
             whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
-        env_req = self._env_required(batch, seg, alpha)
+        from_start = seg + alpha
+        env_req = self._env_required(batch, from_start)
         env, grad = self._env(batch, float(env_req.max()) + c.margin)
         # self contacts at every checked configuration, as the map's: a finger swept 2.5 cm
         # through the base between two waypoints that each kept self_distance (Stove)
         contacts = self.self_collision.contacts(batch, c.self_distance + c.margin)
-        self_req = self._self_required(contacts.key, (seg + alpha)[contacts.config])
+        self_req = self._self_required(contacts.key, from_start[contacts.config])
         t2 = time.perf_counter()
         self.times["fk"] += t1 - t0
         self.times["distance"] += t2 - t1
