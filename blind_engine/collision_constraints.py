@@ -151,9 +151,9 @@ class TrajectoryConstraints:
     def prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
         """Required distances of this problem: d_s, relaxed near an endpoint that is closer.
 
-        A start or goal closer than d_s to the map cannot be moved; the required distance rises
-        from the endpoint's own distance to d_s over `endpoint_relax_steps`. Self contacts: see
-        `_self_required`.
+        A start or goal closer than d_s to the map cannot be moved; the required distance stays
+        at the endpoint's own distance for `endpoint_hold_steps`, then rises to d_s over
+        `endpoint_relax_steps`. Self contacts: see `_self_required`.
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
@@ -165,15 +165,17 @@ class TrajectoryConstraints:
         self._self_end[ends.config, ends.key] = ends.value - tol
 
     def _relaxed(self, wanted: float, end: np.ndarray, from_start: np.ndarray) -> np.ndarray:
-        """A required distance `wanted`, capped by the lines rising from the start's and the
-        goal's own distances `end` (2, ...) to `wanted` over `endpoint_relax_steps`: what an
-        endpoint already closer than `wanted` must reach along the motion. `from_start` (steps)
+        """A required distance `wanted`, capped near the start and the goal by their own
+        distances `end` (2, ...) held for `endpoint_hold_steps`, then rising to `wanted` over
+        `endpoint_relax_steps`: what an endpoint already closer than `wanted` must reach along
+        the motion. The hold lets the first and last step slide along a surface (Stove: a wrist
+        sphere 2 cm from the sink's edge could not rise fast enough). `from_start` (steps)
         broadcasts against end[0]."""
         c = self.cfg
         rate = wanted / c.endpoint_relax_steps
-        return np.minimum(
-            np.minimum(wanted, end[0] + rate * from_start), end[1] + rate * (c.n_steps - from_start)
-        )
+        away = np.maximum(from_start - c.endpoint_hold_steps, 0.0)
+        back = np.maximum(c.n_steps - from_start - c.endpoint_hold_steps, 0.0)
+        return np.minimum(np.minimum(wanted, end[0] + rate * away), end[1] + rate * back)
 
     def _env_required(self, batch: KinematicsBatch, from_start: np.ndarray) -> np.ndarray:
         """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half

@@ -39,6 +39,9 @@ class TrajOptCfg:
     #: from the endpoint's own to safe_distance over this many steps (one step demanded 3 cm of
     #: a shoulder that only the torso can lift: Stove, penalty limit 4-7 mm short)
     endpoint_relax_steps: float = 5.0
+    #: ... after keeping no more than the endpoint's own distance for this many steps (the
+    #: motion may slide along a surface there: a Stove wrist 2 cm from the sink was 2-3 mm short)
+    endpoint_hold_steps: float = 1.0
     #: self_distance still counts as kept when missed by at most this, metres
     self_tolerance: float = 0.005
     #: pairs closer than the required distance plus this margin are linearised, metres
@@ -86,10 +89,10 @@ class TrajOptCfg:
                 f"need n_steps >= 2, 0 <= substeps <= max_substeps; got {self.n_steps}, "
                 f"{self.substeps}, {self.max_substeps}"
             )
-        if self.sweep_step <= 0 or self.endpoint_relax_steps <= 0:
+        if self.sweep_step <= 0 or self.endpoint_relax_steps <= 0 or self.endpoint_hold_steps < 0:
             raise ValueError(
-                f"need sweep_step > 0 and endpoint_relax_steps > 0, got {self.sweep_step}, "
-                f"{self.endpoint_relax_steps}"
+                f"need sweep_step > 0, endpoint_relax_steps > 0 and endpoint_hold_steps >= 0, got "
+                f"{self.sweep_step}, {self.endpoint_relax_steps}, {self.endpoint_hold_steps}"
             )
         if not 0 < self.trust_min <= self.trust_init <= self.trust_max:
             raise ValueError(

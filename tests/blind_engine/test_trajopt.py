@@ -74,7 +74,7 @@ def test_wall_is_passed_with_safe_distance_on_every_segment(robot: RobotSpec) ->
 
 def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(robot: RobotSpec) -> None:
     """A start 5 mm from a wall (the wall moved 0.28 m towards the gripper): the arm may stay
-    that near at first and keeps d_s from `endpoint_relax_steps` steps on."""
+    that near at first and keeps d_s from `endpoint_hold_steps + endpoint_relax_steps` steps on."""
     cfg = TrajOptCfg()
     centre = walls.WALL_CENTRE + np.array([0.0, 0.28, 0.0])
     goal = walls.START + np.array([0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -85,15 +85,15 @@ def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(robot: Ro
     start_clearance = clearance(robot, result.trajectory[:2], wall, per_step=1)
     assert 0.0 < start_clearance < cfg.safe_distance
     assert clearance(robot, result.trajectory, wall) >= start_clearance - 1e-3
-    later = result.trajectory[int(np.ceil(cfg.endpoint_relax_steps)) :]
+    later = result.trajectory[int(np.ceil(cfg.endpoint_hold_steps + cfg.endpoint_relax_steps)) :]
     assert clearance(robot, later, wall) >= cfg.safe_distance - 1e-3
 
 
 def test_links_nearly_touching_at_the_start_may_not_get_closer(robot: RobotSpec) -> None:
     """Stove variation 3's start has the upper arm 3 mm from the torso (their conservative
     spheres overlap). Along the motion the pair must stay at least as far apart as there and
-    reach self_distance within `endpoint_relax_steps` (a flat allowance of self_distance let
-    TrajOpt cut 2 mm into the torso)."""
+    reach self_distance after `endpoint_hold_steps + endpoint_relax_steps` (a flat allowance
+    of self_distance let TrajOpt cut 2 mm into the torso)."""
     cfg = TrajOptCfg()
     start = np.array([0.1123, -1.464, 1.2952, -0.6464, -1.4133, 0.7269, 0.0752, -0.5606])
     goal = np.array([0.386, -0.0669, 0.2785, -1.2065, -1.3692, 0.8832, 1.7156, 1.1281])
@@ -109,7 +109,8 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(robot: RobotSpec)
     for key, value in close.items():
         mine = contacts.key == key
         rate = cfg.self_distance / cfg.endpoint_relax_steps
-        wanted = np.minimum(cfg.self_distance, value + rate * step[mine])
+        away = np.maximum(step[mine] - cfg.endpoint_hold_steps, 0.0)
+        wanted = np.minimum(cfg.self_distance, value + rate * away)
         np.testing.assert_allclose(ev.self_req[mine], wanted, atol=cfg.constraint_tol)
 
 
