@@ -168,9 +168,9 @@ class TrajectoryConstraints:
         """A required distance `wanted`, capped near the start and the goal by their own
         distances `end` (2, ...) held for `endpoint_hold_steps`, then rising to `wanted` over
         `endpoint_relax_steps`: what an endpoint already closer than `wanted` must reach along
-        the motion. The hold lets the first and last step slide along a surface (Stove: a wrist
-        sphere 2 cm from the sink's edge could not rise fast enough). `from_start` (steps)
-        broadcasts against end[0]."""
+        the motion. The hold lets the first and last step slide along a surface (Stove: a torso
+        sphere 2 cm from the kitchen, which only moves up and down, could not rise).
+        `from_start` (steps) broadcasts against end[0]."""
         c = self.cfg
         rate = wanted / c.endpoint_relax_steps
         away = np.maximum(from_start - c.endpoint_hold_steps, 0.0)
@@ -253,7 +253,7 @@ class TrajectoryConstraints:
 
     def rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> list[PenaltyRows]:
         """Collision, self-collision and step rows linearised at a trajectory."""
-        c, kin = self.cfg, self.kinematics
+        kin = self.kinematics
         configs = self.configs(traj, ev.seg, ev.alpha)
         t0 = time.perf_counter()
         inner = np.zeros(len(configs), dtype=bool)
@@ -262,9 +262,8 @@ class TrajectoryConstraints:
         normal = ev.env_grad[m, k]
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
         env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
-        sc = ev.contacts
-        keep = inner[sc.config] & (sc.value < ev.self_req + c.margin)
-        sc = SelfContacts(*(a[keep] for a in _fields(sc)))
+        keep = self._closest_self_rows(ev, inner)
+        sc = SelfContacts(*(a[keep] for a in _fields(ev.contacts)))
         self_rows = self.self_collision.rows(ev.batch, sc)
         self.times["fk"] += time.perf_counter() - t0
         groups = len(self._moving_links) + 1
@@ -294,6 +293,20 @@ class TrajectoryConstraints:
         start = np.maximum.accumulate(np.where(first, np.arange(len(m)), 0))
         keep = np.arange(len(m)) - start < self.cfg.rows_per_link
         return m[keep], k[keep]
+
+    def _closest_self_rows(self, ev: Evaluation, inner: np.ndarray) -> np.ndarray:
+        """Indices of the self contacts to linearise: within the margin of their required
+        distance, and per segment and link pair the one with the least slack (all checked
+        configurations' rows made the Box QPs ~60% slower; a segment's pair shares one slack)."""
+        sc = ev.contacts
+        slack = sc.value - ev.self_req
+        (index,) = np.nonzero(inner[sc.config] & (slack < self.cfg.margin))
+        seg, key = ev.seg[sc.config[index]], sc.key[index]
+        order = np.lexsort((slack[index], key, seg))
+        seg, key = seg[order], key[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = (seg[1:] != seg[:-1]) | (key[1:] != key[:-1])
+        return index[order[first]]
 
     def _distance_rows(
         self,

@@ -40,7 +40,8 @@ class TrajOptCfg:
     #: a shoulder that only the torso can lift: Stove, penalty limit 4-7 mm short)
     endpoint_relax_steps: float = 5.0
     #: ... after keeping no more than the endpoint's own distance for this many steps (the
-    #: motion may slide along a surface there: a Stove wrist 2 cm from the sink was 2-3 mm short)
+    #: motion may slide along a surface there: a Stove torso sphere 2 cm from the kitchen, which
+    #: only moves up and down, left every solve 2-5 mm short)
     endpoint_hold_steps: float = 1.0
     #: self_distance still counts as kept when missed by at most this, metres
     self_tolerance: float = 0.005
