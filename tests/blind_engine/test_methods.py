@@ -118,13 +118,19 @@ def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate: tuple[Scene, Pro
     robot = planning_spec(head=scene.head)
     plain = make_method("trajopt", robot).run(problem, TruthCritic(scene), np.random.default_rng(0))
     assert not plain.success and plain.teaching_effort is None
-    critic = TruthCritic(scene)
-    result = make_method("blind", robot).run(problem, critic, np.random.default_rng(0))
-    assert result.success, result.status
-    assert result.teaching_effort == critic.reviews <= 5
-    assert not any(GroundTruth(scene).check_trajectory(result.trajectory))
-    first = result.records[0]
-    assert first.labels is not None and not all(first.labels) and first.learning_time < 1.0
+    # four seeded runs on one graph: each is accepted, typically within a few critiques (2, 2, 2
+    # and 6 when measured; one run alone is at the mercy of its seed)
+    efforts = []
+    for seed in range(4):
+        critic = TruthCritic(scene)
+        result = make_method("blind", robot).run(problem, critic, np.random.default_rng(seed))
+        assert result.success, result.status
+        assert result.teaching_effort == critic.reviews
+        assert not any(GroundTruth(scene).check_trajectory(result.trajectory))
+        efforts.append(result.teaching_effort)
+        first = result.records[0]
+        assert first.labels is not None and not all(first.labels) and first.learning_time < 1.0
+    assert np.median(efforts) <= 3 and max(efforts) < 20 // 2, efforts
 
 
 @pytest.mark.slow
