@@ -285,13 +285,7 @@ class TrajectoryConstraints:
         distance, and among the `rows_per_link` with the least slack of their link there."""
         slack = ev.env - ev.env_req
         m, k = np.nonzero((slack < self.cfg.margin) & inner[:, None])
-        link = self._moving_link_of[k]
-        order = np.lexsort((slack[m, k], link, m))
-        m, k, link = m[order], k[order], link[order]
-        first = np.ones(len(m), dtype=bool)
-        first[1:] = (m[1:] != m[:-1]) | (link[1:] != link[:-1])
-        start = np.maximum.accumulate(np.where(first, np.arange(len(m)), 0))
-        keep = np.arange(len(m)) - start < self.cfg.rows_per_link
+        keep = _least_slack(slack[m, k], (m, self._moving_link_of[k]), self.cfg.rows_per_link)
         return m[keep], k[keep]
 
     def _closest_self_rows(self, ev: Evaluation, inner: np.ndarray) -> np.ndarray:
@@ -301,12 +295,7 @@ class TrajectoryConstraints:
         sc = ev.contacts
         slack = sc.value - ev.self_req
         (index,) = np.nonzero(inner[sc.config] & (slack < self.cfg.margin))
-        seg, key = ev.seg[sc.config[index]], sc.key[index]
-        order = np.lexsort((slack[index], key, seg))
-        seg, key = seg[order], key[order]
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = (seg[1:] != seg[:-1]) | (key[1:] != key[:-1])
-        return index[order[first]]
+        return index[_least_slack(slack[index], (ev.seg[sc.config[index]], sc.key[index]), 1)]
 
     def _distance_rows(
         self,
@@ -357,3 +346,14 @@ class TrajectoryConstraints:
             sign=both([-np.ones(n), np.ones(n)]),
             weight=np.full(T, mu),
         )
+
+
+def _least_slack(slack: np.ndarray, group: tuple[np.ndarray, np.ndarray], count: int) -> np.ndarray:
+    """Indices of the `count` entries with the least slack in each group (given by two integer
+    keys per entry), ordered by group and then slack."""
+    order = np.lexsort((slack, group[1], group[0]))
+    a, b = group[0][order], group[1][order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
+    start = np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
+    return order[np.arange(len(order)) - start < count]
