@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -148,6 +149,14 @@ class World:
         return out
 
 
+@functools.lru_cache(maxsize=2)
+def world_of(robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> World:
+    """The World of a robot, map and settings, built once while the same objects come back (every
+    episode on one world of an evaluation worker): its distance field takes ~0.4 s. Robots and
+    grids compare by identity, and the cache holds them, so an entry never serves another map."""
+    return World(robot, grid, cfg)
+
+
 def build_experience(
     robot: RobotSpec, problem: Problem, cfg: MethodCfg, rng: np.random.Generator
 ) -> ExperienceGraph:
@@ -165,7 +174,7 @@ def build_experience(
     (the Stove's kitchen) the initialisation picks one, so each problem starts from TRAJOPT's
     random via-point trajectory.
     """
-    return plan_experience(World(robot, problem.grid, cfg), problem, rng)
+    return plan_experience(world_of(robot, problem.grid, cfg), problem, rng)
 
 
 def plan_experience(world: World, problem: Problem, rng: np.random.Generator) -> ExperienceGraph:
@@ -276,7 +285,7 @@ class LoopMethod:
     def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
         c = self.cfg.blind
-        world = World(self.robot, problem.grid, self.cfg)
+        world = world_of(self.robot, problem.grid, self.cfg)
         start_pose, goal_pose = world.pose(problem.start), world.pose(problem.goal)
 
         def features(points: np.ndarray):
@@ -331,7 +340,7 @@ class TrajOptMethod:
 
     def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
         """Plan once on the observed map and let the critic judge the whole trajectory."""
-        world = World(self.robot, problem.grid, self.cfg)
+        world = world_of(self.robot, problem.grid, self.cfg)
         n = self.cfg.trajopt.n_steps
         init = random_initial_trajectory(
             problem.start, problem.goal, n, self.robot.lower, self.robot.upper, rng

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -18,6 +19,7 @@ from blind_engine.methods import (
     Problem,
     build_experience,
     make_method,
+    world_of,
 )
 from blind_engine.occupancy import FREE, OccupancyGrid
 from sim_scenes.ground_truth import GroundTruth
@@ -77,6 +79,17 @@ def test_every_method_name_is_made_and_unknown_names_are_rejected() -> None:
             OccupancyGrid(np.zeros(3), 0.1, np.zeros((1, 1, 1), np.uint8)),
             "box",
         )
+
+
+def test_a_world_is_reused_for_the_same_robot_map_and_settings_only() -> None:
+    robot = planning_spec()
+    grid = OccupancyGrid(np.zeros(3), 0.1, np.full((4, 4, 4), FREE, dtype=np.uint8))
+    world = world_of(robot, grid, MethodCfg())
+    assert world_of(robot, grid, MethodCfg()) is world
+    same_cells = OccupancyGrid(grid.origin, grid.resolution, grid.states.copy())
+    assert world_of(robot, same_cells, MethodCfg()) is not world
+    finer = MethodCfg(trajopt=dataclasses.replace(MethodCfg().trajopt, n_steps=12))
+    assert world_of(robot, grid, finer).planner.cfg.n_steps == 12
 
 
 def test_cartesian_planner_reaches_waypoints_in_small_joint_steps() -> None:
