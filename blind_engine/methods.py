@@ -149,11 +149,13 @@ class World:
         return out
 
 
-@functools.lru_cache(maxsize=2)
+@functools.lru_cache(maxsize=1)
 def world_of(robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> World:
     """The World of a robot, map and settings, built once while the same objects come back (every
     episode on one world of an evaluation worker): its distance field takes ~0.4 s. Robots and
-    grids compare by identity, and the cache holds them, so an entry never serves another map."""
+    grids compare by identity, and the cache holds them, so an entry never serves another map.
+    One entry: the evaluation runs a world's episodes in a row, and a planner service, whose
+    sessions bring new maps, keeps only the last World (~46 MB) alive."""
     return World(robot, grid, cfg)
 
 
