@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -55,40 +54,32 @@ def parse_names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the `eval` subcommand."""
+    """Add the `eval` subcommand; options not given take `EvalCfg`'s defaults."""
     parser = subparsers.add_parser(
         "eval",
         help="run every method on every world with the oracle critic; write tables and plots",
         description=(
             "Runs tasks x methods x variations x runs episodes with the oracle critic in worker "
             "processes, appends one JSON record per episode to DIR/episodes.jsonl (an interrupted "
-            "run resumes from it), and writes summary.json, table1.md, table2.md, CSVs and plots."
+            "run resumes from it), and writes summary.json, table1.md, table2.md, CSVs and plots. "
+            "With --check RECORDS it instead replays the selected recorded episodes and exits 1, "
+            "naming the first differing field of each, unless every one replays exactly."
         ),
     )
-    parser.add_argument("--tasks", default="box,stove", help="comma-separated tasks, or 'all'")
-    parser.add_argument(
-        "--methods", default="all", help="comma-separated method names, or 'all' (default)"
-    )
+    parser.add_argument("--tasks", help="comma-separated tasks, or 'all' (default box,stove)")
+    parser.add_argument("--methods", help="comma-separated method names, or 'all' (default)")
     parser.add_argument(
         "--variations",
-        default="20",
         help="a count N meaning 0..N-1 (default 20), or numbers and ranges: 100-119, 0,3,5-7",
     )
-    parser.add_argument("--runs", type=int, default=5, help="runs per variation (default 5)")
+    parser.add_argument("--runs", type=int, help="runs per variation (default 5)")
     parser.add_argument(
-        "--workers",
-        type=int,
-        default=os.cpu_count() or 1,
-        help="worker processes (default: the number of CPUs); 1 runs in this process",
+        "--workers", type=int, help="worker processes (default: the number of CPUs); 1: in here"
     )
-    parser.add_argument("--out", type=Path, default=Path("eval"), help="output directory")
-    parser.add_argument("--features", default=None, help="reward feature set (default: the best)")
-    parser.add_argument(
-        "--seed", type=int, default=0, help="base seed of every episode (default 0)"
-    )
-    parser.add_argument(
-        "--budget", type=int, default=20, help="query budget N_q per episode (default 20)"
-    )
+    parser.add_argument("--out", type=Path, help="output directory (default eval)")
+    parser.add_argument("--features", help="reward feature set (default: the best)")
+    parser.add_argument("--seed", type=int, help="base seed of every episode (default 0)")
+    parser.add_argument("--budget", type=int, help="query budget N_q per episode (default 20)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--via",
@@ -96,30 +87,60 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="inprocess",
         help="run episodes in worker processes (default) or as sessions of started services",
     )
+    parser.add_argument("--planners", type=int, help="with --via zenoh: planner processes")
     parser.add_argument(
-        "--planners", type=int, default=2, help="with --via zenoh: planner processes (default 2)"
+        "--check",
+        type=Path,
+        metavar="RECORDS",
+        help="replay the episodes of RECORDS (episodes.jsonl[.gz]) chosen by --tasks, --methods, "
+        "--variations and --runs (default: all of them) and compare them with their records",
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.0,
+        help="with --check: floats may differ by this relative amount (default 0: bit-identical; "
+        "discrete fields always match exactly)",
     )
     parser.set_defaults(func=main)
 
 
+def _given(args: argparse.Namespace, **names: str) -> dict[str, object]:
+    """The options among names (config field -> option) that were given on the command line."""
+    return {
+        field: getattr(args, option)
+        for field, option in names.items()
+        if getattr(args, option) is not None
+    }
+
+
 def main(args: argparse.Namespace) -> int:
-    """Validate the arguments, run the evaluation, print where the tables went."""
-    from blind_engine.features import DEFAULT_FEATURES
+    """Validate the arguments, run the evaluation (or the check), print where the tables went."""
     from blind_engine.methods import METHOD_NAMES
     from clients.evaluation import EvalCfg, run_evaluation
     from sim_scenes.scene import TASK_NAMES
 
     try:
+        selected = {
+            "tasks": None if args.tasks is None else parse_names(args.tasks, TASK_NAMES, "task"),
+            "methods": None
+            if args.methods is None
+            else parse_names(args.methods, METHOD_NAMES, "method"),
+            "variations": None if args.variations is None else parse_variations(args.variations),
+        }
+        if args.check is not None:
+            return _check(args, selected)
         cfg = EvalCfg(
-            out=args.out,
-            tasks=parse_names(args.tasks, TASK_NAMES, "task"),
-            methods=parse_names(args.methods, METHOD_NAMES, "method"),
-            variations=parse_variations(args.variations),
-            runs=args.runs,
-            workers=args.workers,
-            features=args.features or DEFAULT_FEATURES,
-            seed=args.seed,
-            budget=args.budget,
+            **{k: v for k, v in selected.items() if v is not None},
+            **_given(
+                args,
+                out="out",
+                runs="runs",
+                workers="workers",
+                features="features",
+                seed="seed",
+                budget="budget",
+            ),
             progress=not args.no_progress,
         )
     except ValueError as err:
@@ -129,7 +150,7 @@ def main(args: argparse.Namespace) -> int:
         if args.via == "zenoh":
             from clients.eval_zenoh import ZenohEvalCfg, run_zenoh_evaluation
 
-            result = run_zenoh_evaluation(cfg, ZenohEvalCfg(planners=args.planners))
+            result = run_zenoh_evaluation(cfg, ZenohEvalCfg(**_given(args, planners="planners")))
         else:
             result = run_evaluation(cfg)
     except ValueError as err:
@@ -161,3 +182,27 @@ def main(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _check(args: argparse.Namespace, selected: dict[str, tuple | None]) -> int:
+    """`--check RECORDS`: replay the selected episodes; 0 when every one matches its record."""
+    from clients.eval_check import Selection, check
+    from clients.evaluation import EvalCfg
+
+    defaults = EvalCfg()
+    selection = Selection(**selected, runs=args.runs)
+    replayed, mismatches = check(
+        args.check,
+        selection,
+        defaults.seed if args.seed is None else args.seed,
+        defaults.workers if args.workers is None else args.workers,
+        not args.no_progress,
+        args.tolerance,
+    )
+    for mismatch in mismatches:
+        print(mismatch)
+    print(
+        f"{replayed - len(mismatches)} of {replayed} episodes of {args.check} replay exactly"
+        + (f"; {len(mismatches)} differ" if mismatches else "")
+    )
+    return 1 if mismatches else 0

@@ -74,7 +74,7 @@ class EvalCfg:
     """What to evaluate and where to write it."""
 
     #: output directory for the records, tables, CSVs and plots
-    out: Path
+    out: Path = Path("eval")
     #: task names (sim_scenes/tasks/*.toml)
     tasks: tuple[str, ...] = ("box", "stove")
     #: method names of blind_engine.methods.METHOD_NAMES
@@ -490,23 +490,34 @@ class EvalResult:
 
 
 def run_evaluation(cfg: EvalCfg) -> EvalResult:
-    """Run the episodes of cfg not yet in its records, then write the report from all of them.
+    """Run the episodes of cfg not yet in its records, then write the report from all of them."""
+    from clients.eval_report import write_report
+
+    start = time.perf_counter()
+    records, errors, ran, skipped = run_planned(cfg, plan_episodes(cfg))
+    summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
+    return EvalResult(records, summary, errors, ran, skipped, time.perf_counter() - start)
+
+
+def run_planned(
+    cfg: EvalCfg, planned: Sequence[Episode]
+) -> tuple[tuple[dict, ...], tuple[dict, ...], int, int]:
+    """Run the planned episodes not yet in cfg's records: (records in plan order, errors, episodes
+    run now, episodes skipped as their G_exp build raised).
 
     First the experience graphs of the worlds that graph methods still need are planned, one
     world per worker, so that no two workers plan the same one.
     """
-    from clients.eval_report import write_report
-
-    start = time.perf_counter()
     cfg.out.mkdir(parents=True, exist_ok=True)
-    planned = plan_episodes(cfg)
     path = cfg.out / RECORDS_FILE
     done = load_records(path, planned, cfg)
     todo = [e for e in planned if e.key not in done]
-    graph_methods = [m for m in cfg.methods if uses_experience(make_method(m, planning_spec()))]
+    methods = sorted({e.method for e in planned})
+    graph_methods = [m for m in methods if uses_experience(make_method(m, planning_spec()))]
+    tasks = list(dict.fromkeys(e.task for e in planned))
     worlds = sorted(
         {(e.task, e.variation) for e in todo if e.method in graph_methods},
-        key=lambda w: (cfg.tasks.index(w[0]), w[1]),
+        key=lambda w: (tasks.index(w[0]), w[1]),
     )
     worlds = [w for w in worlds if not experience_planned(cfg, *w)]
     bars = {"disable": not cfg.progress, "dynamic_ncols": True}
@@ -521,12 +532,4 @@ def run_evaluation(cfg: EvalCfg) -> EvalResult:
         errors += _run_jobs(run_episode, runnable, cfg, path, bar)
     done = load_records(path, planned, cfg)
     records = tuple(done[e.key] for e in planned if e.key in done)
-    summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
-    return EvalResult(
-        records,
-        summary,
-        tuple(errors),
-        len(runnable),
-        len(todo) - len(runnable),
-        time.perf_counter() - start,
-    )
+    return records, tuple(errors), len(runnable), len(todo) - len(runnable)
