@@ -14,14 +14,15 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
 from blind_engine.distance_field import DistanceField
-from blind_engine.kinematics import SphereKinematics
 from blind_engine.qp import PenaltyRows
+from blind_engine.robot.frames import FrameKinematics
+from blind_engine.robot.ik import IkCfg, rotation_error, solve_ik
 from blind_engine.robot_model import RobotSpec
 from blind_engine.trajopt import Profile, TrajOpt, TrajOptCfg, TrajOptResult
 
@@ -66,25 +67,24 @@ class GuidanceCfg:
     position_tol: float = 1e-3
     #: and, if it has a rotation, the rotation error (angle of R_target^T R) is within this, rad
     orientation_tol: float = 0.01
-    #: damped least-squares iterations and damping of the IK that seeds the trajectory
-    seed_iterations: int = 30
-    seed_damping: float = 0.05
+    #: the IK that seeds the trajectory through each target (from the straight line)
+    seed_ik: IkCfg = field(default_factory=lambda: IkCfg(iterations=30, damping=0.05**2))
 
 
 class PoseTerm:
     """Penalised pose targets: one slack for each target's position, one for its rotation."""
 
     def __init__(
-        self, kinematics: SphereKinematics, targets: Sequence[PoseTarget], cfg: GuidanceCfg
+        self, frames: FrameKinematics, targets: Sequence[PoseTarget], cfg: GuidanceCfg
     ) -> None:
-        self.kinematics, self.targets, self.cfg = kinematics, tuple(targets), cfg
+        self.frames, self.targets, self.cfg = frames, tuple(targets), cfg
 
     def errors(self, trajectory: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per target, position error (3,) and rotation error log3(R_target^T R) (3,)."""
         out = []
         for target in self.targets:
-            p, R, _ = self.kinematics.ee_pose(trajectory[target.step])
-            r = np.zeros(3) if target.rotation is None else pin.log3(target.rotation.T @ R)
+            p, R, _ = self.frames.pose_jacobian(trajectory[target.step])
+            r = np.zeros(3) if target.rotation is None else rotation_error(target.rotation, R)
             out.append((p - target.position, r))
         return out
 
@@ -102,12 +102,12 @@ class PoseTerm:
         coefs, rhs, slack, weights, steps = [], [], [], [], []
         for target in self.targets:
             q0 = trajectory[target.step]
-            p, R, jac = self.kinematics.ee_pose(q0)
+            p, R, jac = self.frames.pose_jacobian(q0)
             blocks = [(jac[:3], p - target.position, 1.0)]
             if target.rotation is not None:
                 local = target.rotation.T @ R
                 jr = pin.Jlog3(local) @ R.T @ jac[3:]
-                blocks.append((jr, pin.log3(local), target.orientation_weight))
+                blocks.append((jr, rotation_error(target.rotation, R), target.orientation_weight))
             for J, e, w in blocks:
                 coefs.append(J)
                 rhs.append(J @ q0 - e)
@@ -173,7 +173,7 @@ class GuidedTrajOpt(TrajOpt):
         runs = []
         seeding = 0.0
         while True:
-            terms = (PoseTerm(self.kinematics, active, self.guidance),) if active else ()
+            terms = (PoseTerm(self.frames, active, self.guidance),) if active else ()
             t0 = time.perf_counter()
             seed = init if init is not None or not active else self.seed(start, goal, active)
             seeding += time.perf_counter() - t0
@@ -189,7 +189,7 @@ class GuidedTrajOpt(TrajOpt):
         return dataclasses.replace(
             final,
             status=status,
-            targets_met=PoseTerm(self.kinematics, targets, self.guidance).met(final.trajectory)
+            targets_met=PoseTerm(self.frames, targets, self.guidance).met(final.trajectory)
             if targets
             else (),
             iterations=sum(r.iterations for r in runs),
@@ -207,30 +207,23 @@ class GuidedTrajOpt(TrajOpt):
         """Initial trajectory (T+1, dof): straight in joint space between start, an IK solution
         of each target (damped least squares from the straight line, within the joint limits,
         ignoring collisions) and goal, so that the optimiser starts near the guidance."""
-        n, robot, cfg = self.cfg.n_steps, self.robot, self.guidance
+        n, robot = self.cfg.n_steps, self.robot
         straight = np.linspace(start, goal, n + 1)
         steps, knots = [0], [start]
         for target in sorted(targets, key=lambda t: t.step):
             if not 0 < target.step < n or target.step == steps[-1]:
                 continue
-            q = straight[target.step].copy()
-            for _ in range(cfg.seed_iterations):
-                position, rotation, jac = self.kinematics.ee_pose(q)
-                error, rows = [position - target.position], [jac[:3]]
-                if target.rotation is not None:
-                    local = target.rotation.T @ rotation
-                    weight = target.orientation_weight
-                    error.append(weight * pin.log3(local))
-                    rows.append(weight * pin.Jlog3(local) @ rotation.T @ jac[3:])
-                e, J = np.concatenate(error), np.vstack(rows)
-                if np.abs(e).max() < cfg.position_tol:
-                    break
-                damping = cfg.seed_damping**2 * np.eye(len(e))
-                q = np.clip(
-                    q - J.T @ np.linalg.solve(J @ J.T + damping, e), robot.lower, robot.upper
-                )
+            weight = target.orientation_weight
+            solved = solve_ik(
+                self.frames,
+                target.position,
+                target.rotation,
+                straight[target.step],
+                self.guidance.seed_ik,
+                weight,
+            )
             steps.append(target.step)
-            knots.append(q)
+            knots.append(solved.q)
         steps.append(n)
         knots.append(goal)
         grid = np.arange(n + 1)

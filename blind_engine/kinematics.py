@@ -7,8 +7,8 @@ records, per link, how far at most its spheres reach beyond its primitives (the 
 on our Fetch with the default 2 cm target: 0.6-3.8 cm for the arm links, ~170 moving spheres).
 The kinematic chain is replayed in numpy from pinocchio's joint placements and axes for all
 waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
-Jacobians follow from it without a loop over waypoints. Pinocchio itself gives the end-effector
-pose and frame Jacobian (LOCAL_WORLD_ALIGNED) at the few waypoints that carry targets.
+Jacobians follow from it without a loop over waypoints (frame poses and the end effector's
+Jacobian at a few waypoints come from pinocchio, `blind_engine.robot.frames`).
 """
 
 from __future__ import annotations
@@ -235,13 +235,11 @@ def _link_overreach(
 
 
 class SphereKinematics:
-    """Sphere centres, their positional Jacobians and the end-effector pose of a `RobotSpec`."""
+    """Sphere centres and positional Jacobians of a `RobotSpec`, batched over configurations."""
 
     def __init__(self, robot: RobotSpec, cfg: SphereCfg | None = None) -> None:
         self.robot = robot
         self.spheres = cover_robot(robot, cfg)
-        self._data = robot.model.createData()
-        self._ee = robot.model.getFrameId(robot.ee_frame)
         model = robot.model
         #: support[s, k]: joint velocity k moves sphere s
         support = np.zeros((model.njoints, model.nv), dtype=bool)
@@ -251,19 +249,7 @@ class SphereKinematics:
         #: joint_support[j, k]: joint velocity k moves joint j's frame
         self.joint_support = support
         self.support = support[self.spheres.joint]
-        self._q_idx = [(jt.idx_q, jt.idx_v, jt.nq) for jt in model.joints[1:]]
-        self._axes = _joint_axes(model, self._data)
-
-    def pin_configs(self, qs: np.ndarray) -> np.ndarray:
-        """Pinocchio configurations (M, nq) of group configurations (M, dof)."""
-        qs = np.atleast_2d(qs)
-        out = np.empty((len(qs), self.robot.model.nq))
-        for iq, iv, nq in self._q_idx:
-            if nq == 2:
-                out[:, iq], out[:, iq + 1] = np.cos(qs[:, iv]), np.sin(qs[:, iv])
-            else:
-                out[:, iq] = qs[:, iv]
-        return out
+        self._axes = _joint_axes(model, model.createData())
 
     def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
         """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
@@ -330,16 +316,6 @@ class SphereKinematics:
         jw = batch.jw[config]
         cross = np.cross(jw, c[:, :, None], axisa=1, axisb=1, axisc=1)
         return (batch.jv[config] + cross) * self.support[sphere][:, None, :]
-
-    def ee_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """End-effector position (3,), rotation (3, 3), frame Jacobian (6, dof) world-aligned."""
-        model, data = self.robot.model, self._data
-        pq = self.pin_configs(q)[0]
-        pin.computeJointJacobians(model, data, pq)
-        pin.updateFramePlacements(model, data)
-        jac = pin.getFrameJacobian(model, data, self._ee, pin.LOCAL_WORLD_ALIGNED)
-        frame = data.oMf[self._ee]
-        return frame.translation.copy(), frame.rotation.copy(), jac
 
 
 def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray, bool]]:

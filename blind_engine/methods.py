@@ -92,6 +92,9 @@ class Problem:
     start: np.ndarray
     #: goal configuration, shape (8,)
     goal: np.ndarray
+    #: end-effector poses (4, 4) at the start and at the goal
+    start_pose: np.ndarray
+    goal_pose: np.ndarray
     #: the observed map
     grid: OccupancyGrid
     #: task name ("box", "stove", ...): picks M and the paper's feature set
@@ -105,6 +108,11 @@ class Problem:
             if q.ndim != 1 or not np.all(np.isfinite(q)):
                 raise ValueError(f"{name} must be a finite (dof,) configuration, got {q!r}")
             object.__setattr__(self, name, q)
+        for name in ("start_pose", "goal_pose"):
+            pose = np.asarray(getattr(self, name), dtype=float)
+            if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+                raise ValueError(f"{name} must be a finite 4x4 pose, got {pose!r:.200}")
+            object.__setattr__(self, name, pose)
 
 
 class Method(Protocol):
@@ -128,6 +136,7 @@ class World:
         #: with spheres takes about a second
         self.planner = GuidedTrajOpt(robot, self.field, cfg.trajopt)
         self.kinematics = self.planner.kinematics
+        self.frames = self.planner.frames
 
     def clearance(self, q: np.ndarray) -> float:
         """Least signed distance (m) of the robot's moving spheres to the map at q (8,)."""
@@ -138,15 +147,8 @@ class World:
 
     def ee_poses(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """End-effector positions (n, 3) and rotations (n, 3, 3) at configurations (n, 8)."""
-        poses = [self.kinematics.ee_pose(q)[:2] for q in np.atleast_2d(qs)]
-        return np.array([p for p, _ in poses]), np.array([r for _, r in poses])
-
-    def pose(self, q: np.ndarray) -> np.ndarray:
-        """End-effector pose (4, 4) at q (8,)."""
-        p, R = self.ee_poses(q)
-        out = np.eye(4)
-        out[:3, :3], out[:3, 3] = R[0], p[0]
-        return out
+        poses = self.frames.poses(qs)
+        return poses[:, :3, 3], poses[:, :3, :3]
 
 
 @functools.lru_cache(maxsize=1)
@@ -182,8 +184,8 @@ def build_experience(
 def plan_experience(world: World, problem: Problem, rng: np.random.Generator) -> ExperienceGraph:
     """build_experience in an existing World of the problem."""
     robot, cfg = world.robot, world.cfg
-    goal_pose = world.pose(problem.goal)
-    ends = np.vstack([world.pose(problem.start)[:3, 3], goal_pose[:3, 3]])
+    goal_pose = problem.goal_pose
+    ends = np.vstack([problem.start_pose[:3, 3], goal_pose[:3, 3]])
     lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
     lower[2] = ends[:, 2].max() if cfg.via_above else ends[:, 2].min() - cfg.via_margin
     noise = np.full(robot.dof, cfg.start_noise)
@@ -288,7 +290,7 @@ class LoopMethod:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
         c = self.cfg.blind
         world = world_of(self.robot, problem.grid, self.cfg)
-        start_pose, goal_pose = world.pose(problem.start), world.pose(problem.goal)
+        start_pose, goal_pose = problem.start_pose, problem.goal_pose
 
         def features(points: np.ndarray):
             return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
@@ -316,11 +318,7 @@ class LoopMethod:
             follower = GuidedFollower(world, c.orientation_weight)
         else:
             follower = CartesianPlanner(
-                world.kinematics,
-                world.field,
-                self.robot.lower,
-                self.robot.upper,
-                self.cfg.cartesian,
+                world.kinematics, world.frames, world.field, self.cfg.cartesian
             )
         learner: RewardLearner
         if self.learner == "birl":

@@ -48,18 +48,20 @@ class RobotSpec:
         return len(self.joint_names)
 
     def to_pin(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration (nq,) of a group configuration (dof,); continuous: cos, sin.
+        """Pinocchio configuration(s) (..., nq) of group configuration(s) (..., dof); continuous
+        joints become (cos, sin).
 
-        Raises ValueError unless q holds dof finite values (the checkers' and planners' entry).
+        Raises ValueError unless q holds dof finite values per configuration (the entry of the
+        checkers and planners).
         """
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.dof,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be {self.dof} finite joint values, got {q!r}")
+        if q.ndim not in (1, 2) or q.shape[-1] != self.dof or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be {self.dof} finite joint values per row, got {q!r:.200}")
         linear, circular = self._layout
-        out = np.empty(self.model.nq)
-        out[linear[:, 0]] = q[linear[:, 1]]
-        angles = q[circular[:, 1]]
-        out[circular[:, 0]], out[circular[:, 0] + 1] = np.cos(angles), np.sin(angles)
+        out = np.empty((*q.shape[:-1], self.model.nq))
+        out[..., linear[:, 0]] = q[..., linear[:, 1]]
+        angles = q[..., circular[:, 1]]
+        out[..., circular[:, 0]], out[..., circular[:, 0] + 1] = np.cos(angles), np.sin(angles)
         return out
 
     @functools.cached_property

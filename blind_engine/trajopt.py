@@ -22,6 +22,7 @@ from blind_engine.collision_constraints import Evaluation, TrajectoryConstraints
 from blind_engine.distance_field import DistanceField
 from blind_engine.kinematics import SphereCfg
 from blind_engine.qp import PenaltyRows, TrajectoryQP, smoothness
+from blind_engine.robot.frames import FrameKinematics
 from blind_engine.robot_model import RobotSpec
 
 
@@ -181,6 +182,7 @@ class TrajOpt:
         self.cfg = cfg or TrajOptCfg()
         self.constraints = TrajectoryConstraints(robot, field, self.cfg)
         self.kinematics = self.constraints.kinematics
+        self.frames = FrameKinematics(robot)
         eps = self.cfg.qp_tolerance
         self._qp_settings = {
             "eps_abs": eps,

@@ -37,7 +37,7 @@ def _targets(planner: Any, trajectory: np.ndarray) -> list[Any]:
     steps = np.linspace(0, n, N_TARGETS + 2).round().astype(int)[1:-1]
     targets = []
     for i, step in enumerate(steps):
-        position, rotation, _ = planner.kinematics.ee_pose(trajectory[step])
+        position, rotation, _ = planner.frames.pose_jacobian(trajectory[step])
         keep = rotation if i == len(steps) // 2 else None
         targets.append(PoseTarget(int(step), position, keep))
     return targets

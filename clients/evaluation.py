@@ -43,7 +43,7 @@ from blind_engine.robot_model import RobotSpec
 from clients.oracle import OracleCritic
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec
-from sim_scenes.scene import Scene, ee_pose, make_scene
+from sim_scenes.scene import Scene, make_scene
 from sim_scenes.sensing import observe
 
 #: file names inside the output directory
@@ -239,7 +239,10 @@ def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str,
     world = prepare_world(task, variation)
     seed = world_seed(cfg.seed, task, variation)
     start = time.perf_counter()
-    problem = Problem(world.scene.start_q, world.scene.goal_q, world.grid, task)
+    scene = world.scene
+    problem = Problem(
+        scene.start_q, scene.goal_q, scene.start_pose, scene.goal_pose, world.grid, task
+    )
     path = experience_path(cfg, task, variation)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -340,8 +343,8 @@ def reward_graph(
         graph,
         scene.start_q,
         scene.goal_q,
-        ee_pose(world.robot, scene.start_q),
-        ee_pose(world.robot, scene.goal_q),
+        scene.start_pose,
+        scene.goal_pose,
         lambda points: make_features(c.features, scene.task, world.grid, points, c.n_centres),
         c.length_weight,
     )
@@ -371,7 +374,15 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
     start = time.perf_counter()
     if reason is None:
-        problem = Problem(scene.start_q, scene.goal_q, world.grid, episode.task, graph)
+        problem = Problem(
+            scene.start_q,
+            scene.goal_q,
+            scene.start_pose,
+            scene.goal_pose,
+            world.grid,
+            episode.task,
+            graph,
+        )
         result = method.run(problem, critic, np.random.default_rng(episode.seed))
     else:
         result = no_experience_result(episode.method, mcfg, reason)

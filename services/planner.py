@@ -361,7 +361,14 @@ def session_worker(
         )
         method = make_method(request.method, robot, replace(base, blind=blind_cfg))
         outcome = method.run(
-            Problem(start=task.start_q, goal=task.goal_q, grid=grid, task=task.task),
+            Problem(
+                start=task.start_q,
+                goal=task.goal_q,
+                start_pose=task.start_pose,
+                goal_pose=task.goal_pose,
+                grid=grid,
+                task=task.task,
+            ),
             PipeCritic(conn),
             np.random.default_rng(request.seed),
         )

@@ -15,12 +15,12 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
-import pinocchio as pin
 from matplotlib.axes import Axes
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull
 
 from blind_engine.occupancy import OccupancyGrid
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.robot import planning_spec
 from sim_scenes.scene_spec import Scene, Solid
 from sim_scenes.sensing import camera_pose
@@ -51,12 +51,7 @@ def _outline(ax: Axes, points: np.ndarray, h: int, v: int, **style: object) -> N
 
 def arm_points(scene: Scene, q: np.ndarray) -> np.ndarray:
     """Joint origins and the gripper frame (n, 3) of the arm at configuration q, base to tip."""
-    robot = planning_spec(head=scene.head)
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.to_pin(q))
-    joints = [data.oMi[j].translation for j in range(1, robot.model.njoints)]
-    tip = data.oMf[robot.model.getFrameId(robot.ee_frame)].translation
-    return np.array([*joints, tip])
+    return FrameKinematics(planning_spec(head=scene.head)).joint_origins(q)
 
 
 def _top(solid: Solid) -> float:

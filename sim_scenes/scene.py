@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from blind_engine.robot_model import RobotSpec
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.scene_spec import (
     Hazard,
     Hinge,
@@ -193,8 +193,9 @@ def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
                 f"pose at {np.round(target[:3, 3], 3).tolist()} ({results[0].status})"
             )
         reference = min(found, key=lambda q, ref=reference: float(np.abs(q - ref).sum()))
-        configs.append((reference, target))
-    (start_q, start_pose), (goal_q, goal_pose) = configs
+        configs.append(reference)
+    frames = FrameKinematics(robot)
+    start_q, goal_q = configs
     return Scene(
         task=spec.name,
         variation=variation,
@@ -203,8 +204,8 @@ def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
         head=spec.head,
         start_q=start_q,
         goal_q=goal_q,
-        start_pose=start_pose,
-        goal_pose=goal_pose,
+        start_pose=frames.pose(start_q),
+        goal_pose=frames.pose(goal_q),
         sensing=spec.sensing,
     )
 
@@ -226,15 +227,6 @@ def custom_scene(
     """A scene built in code from given configurations (e.g. a single wall between two arms)."""
     from sim_scenes.robot import planning_spec
 
-    robot = planning_spec(head=head)
-    poses = [ee_pose(robot, q) for q in (start_q, goal_q)]
-    return Scene(task, 0, solids, hazards, head, start_q, goal_q, poses[0], poses[1])
-
-
-def ee_pose(robot: RobotSpec, q: np.ndarray) -> np.ndarray:
-    """Pose (4x4) of the robot spec's end-effector frame at group configuration q."""
-    import pinocchio as pin
-
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.to_pin(q))
-    return data.oMf[robot.model.getFrameId(robot.ee_frame)].homogeneous
+    frames = FrameKinematics(planning_spec(head=head))
+    start_pose, goal_pose = frames.pose(start_q), frames.pose(goal_q)
+    return Scene(task, 0, solids, hazards, head, start_q, goal_q, start_pose, goal_pose)

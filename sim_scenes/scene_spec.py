@@ -281,9 +281,9 @@ class Scene:
     start_q: np.ndarray
     #: goal configuration of arm_with_torso, shape (8,)
     goal_q: np.ndarray
-    #: gripper pose at the start, 4x4
+    #: gripper pose at start_q (forward kinematics), 4x4
     start_pose: np.ndarray
-    #: gripper pose at the goal, 4x4
+    #: gripper pose at goal_q (forward kinematics), 4x4
     goal_pose: np.ndarray
     #: what the planner's map comes from (one of SENSING)
     sensing: str = "camera"

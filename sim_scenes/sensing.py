@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 
 from blind_engine.occupancy import OCCUPIED
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.observation import RESOLUTION, Observation, build_octomap, grid_octomap
 from sim_scenes.robot import CAMERA_FRAME, planning_spec
 from sim_scenes.scene_spec import Scene
@@ -108,10 +108,7 @@ class RaycastSensor:
 
 def camera_pose(scene: Scene, q: np.ndarray) -> np.ndarray:
     """Pose (4x4) of the head camera at the scene's head angles and configuration q (8,)."""
-    robot = planning_spec(head=scene.head)
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.to_pin(q))
-    return data.oMf[robot.model.getFrameId(CAMERA_FRAME)].homogeneous
+    return FrameKinematics(planning_spec(head=scene.head)).pose(q, CAMERA_FRAME)
 
 
 def observe(

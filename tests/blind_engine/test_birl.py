@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 from scipy.special import logsumexp
-from test_experience_graph import make_graph, make_model
 
 from blind_engine.birl import BirlCfg, CritiqueLikelihood, QSolver, policy_walk
 from blind_engine.experience_graph import ExperienceCfg, TaskModel
 from blind_engine.guidance import dp_path
+from tests.blind_engine.test_experience_graph import make_graph, make_model
 
 
 def tiny_mdp() -> TaskModel:

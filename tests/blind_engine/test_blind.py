@@ -6,7 +6,6 @@ import itertools
 
 import numpy as np
 import pytest
-from test_experience_graph import make_graph, make_model, toy_ee
 
 from blind_engine.birl import BirlCfg
 from blind_engine.blind import (
@@ -20,6 +19,7 @@ from blind_engine.blind import (
 )
 from blind_engine.critique import Accept, Candidate, Critique
 from blind_engine.experience_graph import ExperienceCfg, TaskModel
+from tests.blind_engine.test_experience_graph import make_graph, make_model, toy_ee
 
 STEPS_PER_EDGE = 4
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_experience_graph import make_graph, make_model
 
 from blind_engine.birl import QSolver
 from blind_engine.experience_graph import ExperienceCfg
 from blind_engine.guidance import bellman_ford_path, dp_path, make_guidance, pin_steps
+from tests.blind_engine.test_experience_graph import make_graph, make_model
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-import walls
 
 from blind_engine.distance_field import DistanceField
 from blind_engine.guided_trajopt import GuidedTrajOpt, PoseTarget
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec
+from tests.blind_engine import walls
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def targets_along(planner: GuidedTrajOpt, trajectory: np.ndarray) -> list[PoseTa
     """Five gripper poses of a safe trajectory, raised 2 cm; the middle one with its rotation."""
     targets = []
     for step in (8, 14, 20, 26, 32):
-        position, rotation, _ = planner.kinematics.ee_pose(trajectory[step])
+        position, rotation, _ = planner.frames.pose_jacobian(trajectory[step])
         keep = rotation if step == 20 else None
         targets.append(
             PoseTarget(step, position + np.array([0.0, 0.0, 0.02]), keep, orientation_weight=0.5)
@@ -45,7 +45,7 @@ def test_reachable_targets_are_met_to_a_millimetre(
     assert result.success, result.status
     assert result.targets_met == (True,) * len(targets)
     for target in targets:
-        position, rotation, _ = planner.kinematics.ee_pose(result.trajectory[target.step])
+        position, rotation, _ = planner.frames.pose_jacobian(result.trajectory[target.step])
         assert np.abs(position - target.position).max() <= 1e-3
         if target.rotation is not None:
             assert np.linalg.norm(pin.log3(target.rotation.T @ rotation)) <= 0.01

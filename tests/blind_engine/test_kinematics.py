@@ -91,21 +91,3 @@ def test_sphere_jacobians_match_finite_differences(kinematics: SphereKinematics)
     normal = np.random.default_rng(3).normal(size=(len(config), 3))
     rows = kinematics.normal_rows(batch, config, sphere, normal)
     np.testing.assert_allclose(rows, np.einsum("ka,kad->kd", normal, jac), atol=1e-12)
-
-
-def test_end_effector_pose_and_frame_jacobian(kinematics: SphereKinematics) -> None:
-    robot = kinematics.robot
-    q = np.random.default_rng(4).uniform(robot.lower, robot.upper)
-    position, rotation, jac = kinematics.ee_pose(q)
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, robot.to_pin(q))
-    frame = data.oMf[robot.model.getFrameId(robot.ee_frame)]
-    np.testing.assert_allclose(position, frame.translation, atol=1e-12)
-    np.testing.assert_allclose(rotation, frame.rotation, atol=1e-12)
-    eps = 1e-6
-    for d in range(robot.dof):
-        moved = q.copy()
-        moved[d] += eps
-        p2, r2, _ = kinematics.ee_pose(moved)
-        np.testing.assert_allclose((p2 - position) / eps, jac[:3, d], atol=1e-5)
-        np.testing.assert_allclose(pin.log3(r2 @ rotation.T) / eps, jac[3:, d], atol=1e-5)

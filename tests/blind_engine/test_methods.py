@@ -11,7 +11,7 @@ import pytest
 from blind_engine.cartesian import CartesianPlanner
 from blind_engine.critique import Accept, Candidate, Critique
 from blind_engine.distance_field import DistanceField
-from blind_engine.experience_graph import TaskModel
+from blind_engine.experience_graph import ExperienceGraph, TaskModel
 from blind_engine.kinematics import SphereKinematics
 from blind_engine.methods import (
     METHOD_NAMES,
@@ -22,6 +22,7 @@ from blind_engine.methods import (
     world_of,
 )
 from blind_engine.occupancy import FREE, OccupancyGrid
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec
 from sim_scenes.scene import custom_scene, make_scene
@@ -57,14 +58,22 @@ def hot_plate_scene() -> Scene:
     return custom_scene((table,), box.start_q, box.goal_q, hazards=(hot,), head=box.head)
 
 
+def problem_of(
+    scene: Scene, grid: OccupancyGrid, task: str, graph: ExperienceGraph | None = None
+) -> Problem:
+    """The planning problem of a scene on a map."""
+    poses = (scene.start_pose, scene.goal_pose)
+    return Problem(scene.start_q, scene.goal_q, *poses, grid, task, graph)
+
+
 @pytest.fixture(scope="module")
 def hot_plate() -> tuple[Scene, Problem]:
     scene = hot_plate_scene()
     grid = observe(scene).to_grid()
     robot = planning_spec(head=scene.head)
-    problem = Problem(scene.start_q, scene.goal_q, grid, "custom")
+    problem = problem_of(scene, grid, "custom")
     graph = build_experience(robot, problem, MethodCfg(), np.random.default_rng(0))
-    return scene, Problem(scene.start_q, scene.goal_q, grid, "custom", graph)
+    return scene, problem_of(scene, grid, "custom", graph)
 
 
 def test_every_method_name_is_made_and_unknown_names_are_rejected() -> None:
@@ -76,6 +85,17 @@ def test_every_method_name_is_made_and_unknown_names_are_rejected() -> None:
         Problem(
             np.full(8, np.nan),
             np.zeros(8),
+            np.eye(4),
+            np.eye(4),
+            OccupancyGrid(np.zeros(3), 0.1, np.zeros((1, 1, 1), np.uint8)),
+            "box",
+        )
+    with pytest.raises(ValueError, match="goal_pose must be a finite 4x4"):
+        Problem(
+            np.zeros(8),
+            np.zeros(8),
+            np.eye(4),
+            np.eye(3),
             OccupancyGrid(np.zeros(3), 0.1, np.zeros((1, 1, 1), np.uint8)),
             "box",
         )
@@ -95,11 +115,10 @@ def test_a_world_is_reused_for_the_same_robot_map_and_settings_only() -> None:
 def test_cartesian_planner_reaches_waypoints_in_small_joint_steps() -> None:
     robot = planning_spec()
     grid = OccupancyGrid(np.zeros(3), 0.1, np.full((10, 10, 10), FREE, dtype=np.uint8))
-    kin = SphereKinematics(robot)
-    planner = CartesianPlanner(kin, DistanceField(grid), robot.lower, robot.upper)
+    planner = CartesianPlanner(SphereKinematics(robot), FrameKinematics(robot), DistanceField(grid))
     box = make_scene("box", 0)
     start, goal = box.start_q, box.goal_q
-    p0, p1 = kin.ee_pose(start)[0], kin.ee_pose(goal)[0]
+    p0, p1 = box.start_pose[:3, 3], box.goal_pose[:3, 3]
     via = 0.5 * (p0 + p1) + np.array([0.0, 0.0, 0.1])
     model = TaskModel(
         positions=np.vstack([p0, via, p1]),
@@ -118,7 +137,7 @@ def test_cartesian_planner_reaches_waypoints_in_small_joint_steps() -> None:
     motion = planner.follow(model, (0, 1, 2), np.random.default_rng(0))
     assert motion.targets_met == (True,)
     mid = motion.segment_steps[0][1]
-    assert np.linalg.norm(motion.ee_positions[mid] - via) <= planner.cfg.tolerance
+    assert np.linalg.norm(motion.ee_positions[mid] - via) <= planner.cfg.ik.position_tol
     np.testing.assert_allclose(motion.trajectory[0], start)
     np.testing.assert_allclose(motion.trajectory[-1], goal)
     assert np.abs(np.diff(motion.trajectory, axis=0)).max() <= planner.cfg.interpolation_step + 1e-9
@@ -152,7 +171,7 @@ def test_blind_is_accepted_on_the_box_task() -> None:
     grid = observe(scene).to_grid()
     robot = planning_spec(head=scene.head)
     critic = TruthCritic(scene)
-    problem = Problem(scene.start_q, scene.goal_q, grid, "box")
+    problem = problem_of(scene, grid, "box")
     result = make_method("blind", robot).run(problem, critic, np.random.default_rng(0))
     assert result.success, f"{result.status}; labels {[r.labels for r in result.records]}"
     assert result.teaching_effort == critic.reviews <= 5

@@ -8,7 +8,6 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-import walls
 
 from blind_engine.distance_field import DistanceField
 from blind_engine.occupancy import FREE, OccupancyGrid
@@ -18,6 +17,7 @@ from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec
 from sim_scenes.scene import custom_scene, make_scene
 from sim_scenes.sensing import observe
+from tests.blind_engine import walls
 
 
 def clearance(

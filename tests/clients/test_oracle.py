@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.robot.frames import FrameKinematics
 from clients.oracle import OracleCritic
 from sim_scenes.ground_truth import GroundTruth
-from sim_scenes.scene import custom_scene, ee_pose
+from sim_scenes.scene import custom_scene
 from sim_scenes.scene_spec import Hazard, Solid, pose_matrix
 
 #: a 1 cm thick pane in front of the robot at the arm's height: the straight arm (all joints
@@ -29,7 +30,7 @@ def arm(pan: float) -> np.ndarray:
 def candidate(truth: GroundTruth, pans: list[float], segments: tuple) -> Candidate:
     """A candidate through the given pan angles, cut into the given segments."""
     traj = np.array([arm(p) for p in pans])
-    ee = np.array([ee_pose(truth.robot, q)[:3, 3] for q in traj])
+    ee = FrameKinematics(truth.robot).poses(traj)[:, :3, 3]
     return Candidate(1, traj, segments, ee)
 
 

@@ -6,9 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.ground_truth import MAX_STEP, GroundTruth
 from sim_scenes.robot import TUCK
-from sim_scenes.scene import custom_scene, ee_pose
+from sim_scenes.scene import custom_scene
 from sim_scenes.scene_spec import Hazard, Solid, pose_matrix
 
 #: the arm stretched forward, and the same turned 0.8 rad to the left at the shoulder
@@ -21,7 +22,7 @@ def _truth(solids=(), hazards=()) -> GroundTruth:
 
 
 def _gripper(q: np.ndarray) -> np.ndarray:
-    return ee_pose(_truth().robot, q)[:3, 3]
+    return FrameKinematics(_truth().robot).pose(q)[:3, 3]
 
 
 def test_free_space_has_no_contacts() -> None:

@@ -1,10 +1,11 @@
-"""Damped-least-squares IK on the planning group."""
+"""Start and goal IK of the scenes: several seeds, a collision predicate, the best attempt."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim_scenes.ik import IkCfg, solve_ik
+from blind_engine.robot.ik import IkCfg
+from sim_scenes.ik import solve_ik
 from sim_scenes.robot import planning_spec
 
 #: gripper pointing down (MotionBenchMaker's box query orientation, x y z w = 0 0.707 0 0.707)
@@ -44,8 +45,10 @@ def test_collision_predicate_selects_among_solutions():
 
 def test_unreachable_pose_fails_with_the_best_attempt():
     spec = planning_spec()
-    cfg = IkCfg(seeds=5, iterations=60)
-    result = solve_ik(spec, _pose([3.0, 0.0, 1.0]), lambda q: True, np.random.default_rng(2), cfg)
+    cfg = IkCfg(iterations=60)
+    result = solve_ik(
+        spec, _pose([3.0, 0.0, 1.0]), lambda q: True, np.random.default_rng(2), cfg, seeds=5
+    )
     assert not result.success and "not reached" in result.status
     assert result.position_error > 1.0
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import coal
 import numpy as np
 import pytest
-from world_fixtures import WALL_X, wall_scene
 
 from blind_engine.occupancy import FREE, UNKNOWN
 from sim_scenes.observation import Observation, build_octomap
 from sim_scenes.sensing import observe
+from tests.sim_scenes.world_fixtures import WALL_X, wall_scene
 
 
 def test_octomap_bytes_decode_to_the_same_grid() -> None:

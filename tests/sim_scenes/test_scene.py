@@ -6,15 +6,16 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
+from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import (
     N_VARIATIONS,
     SceneError,
     available_tasks,
-    ee_pose,
     load_task,
     make_scene,
     scene_from_spec,
@@ -99,12 +100,19 @@ def test_every_variation_has_a_free_start_and_goal_at_its_poses(task: str) -> No
         scene = make_scene(task, variation)
         truth = GroundTruth(scene)
         assert truth.base_contacts() == []  # so leaving the fixed base out of contacts is moot
-        for q, pose in ((scene.start_q, scene.start_pose), (scene.goal_q, scene.goal_pose)):
+        spec = task_spec(task)
+        _, _, moved = vary(spec, variation)
+        frames = FrameKinematics(truth.robot)
+        for q, pose, asked in (
+            (scene.start_q, scene.start_pose, spec.start),
+            (scene.goal_q, scene.goal_pose, spec.goal),
+        ):
             assert truth.check(q) == []
             assert np.all(q >= truth.robot.lower) and np.all(q <= truth.robot.upper)
-            reached = ee_pose(truth.robot, q)
-            assert np.linalg.norm(reached[:3, 3] - pose[:3, 3]) < 1e-3
-            assert np.allclose(reached[:3, :3], pose[:3, :3], atol=2e-2)
+            np.testing.assert_array_equal(pose, frames.pose(q))
+            target = moved.get(asked.group, np.eye(4)) @ asked.pose
+            assert np.linalg.norm(pose[:3, 3] - target[:3, 3]) < 1e-3
+            assert np.linalg.norm(pin.log3(target[:3, :3].T @ pose[:3, :3])) < 1e-2
 
 
 def test_a_third_task_is_one_toml_file(tmp_path: Path) -> None:

@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-from world_fixtures import WALL_X, inside, wall_scene
 
 from blind_engine.occupancy import FREE, OCCUPIED, UNKNOWN
 from sim_scenes.scene import make_scene
 from sim_scenes.sensing import CameraCfg, ObserveCfg, camera_pose, observe
+from tests.sim_scenes.world_fixtures import WALL_X, inside, wall_scene
 
 
 @pytest.fixture(scope="module")

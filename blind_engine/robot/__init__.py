@@ -1,0 +1,1 @@
+"""The robot as the planner knows it: its model, frame kinematics, spheres, IK, self-collision."""
