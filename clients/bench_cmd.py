@@ -31,7 +31,7 @@ def world_grid(scene: Any, resolution: float = 0.025) -> Any:
 
 def _targets(planner: Any, trajectory: np.ndarray) -> list[Any]:
     """N_TARGETS gripper poses evenly spaced along a trajectory; the middle one with rotation."""
-    from blind_engine.guided_trajopt import PoseTarget
+    from blind_engine.trajopt.poses import PoseTarget
 
     n = len(trajectory) - 1
     steps = np.linspace(0, n, N_TARGETS + 2).round().astype(int)[1:-1]
@@ -69,9 +69,9 @@ def _record(result: Any, safe: bool, cpu_ms: float) -> dict[str, Any]:
 
 def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, Any]]:
     """One variation: every method's solve, timed, and judged by the exact checker."""
-    from blind_engine.distance_field import DistanceField
-    from blind_engine.guided_trajopt import GuidedTrajOpt
-    from blind_engine.trajopt import TrajOpt, random_initial_trajectory
+    from blind_engine.map.distance_field import DistanceField
+    from blind_engine.trajopt.guided import GuidedTrajOpt
+    from blind_engine.trajopt.solver import TrajOpt, random_initial_trajectory
     from sim_scenes.ground_truth import GroundTruth
     from sim_scenes.robot import planning_spec
     from sim_scenes.scene import make_scene

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from blind_engine.occupancy import UNKNOWN, OccupancyGrid
+from blind_engine.map.occupancy import UNKNOWN, OccupancyGrid
 
 HELP = """\
 Answers:

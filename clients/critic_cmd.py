@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 
     import zenoh
 
-    from blind_engine.critique import Accept, Critique
+    from blind_engine.loop.critique import Accept, Critique
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +128,7 @@ class CriticLoop:
 
 def to_candidate(msg: CandidateMsg) -> object:
     """The blind_engine Candidate of a wire candidate."""
-    from blind_engine.critique import Candidate
+    from blind_engine.loop.critique import Candidate
 
     return Candidate(
         msg.iteration, msg.trajectory, tuple(map(tuple, msg.segment_steps)), msg.ee_positions
@@ -278,8 +278,8 @@ def run_console(args: argparse.Namespace) -> int:
             return worlds[name]
 
         def review(msg: CandidateMsg) -> Accept | Critique | None:
-            from blind_engine.critique import Accept, Critique
-            from blind_engine.occupancy import OccupancyGrid
+            from blind_engine.loop.critique import Accept, Critique
+            from blind_engine.map.occupancy import OccupancyGrid
 
             observation, truth = world_of(msg.world)
             grid = (

@@ -116,7 +116,7 @@ def _given(args: argparse.Namespace, **names: str) -> dict[str, object]:
 
 def main(args: argparse.Namespace) -> int:
     """Validate the arguments, run the evaluation (or the check), print where the tables went."""
-    from blind_engine.methods import METHOD_NAMES
+    from blind_engine.methods.registry import METHOD_NAMES
     from clients.evaluation import EvalCfg, run_evaluation
     from sim_scenes.scene import TASK_NAMES
 

@@ -24,22 +24,22 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from blind_engine.blind import BlindCfg, IterationRecord
-from blind_engine.critique import Accept, Candidate, Critique
-from blind_engine.experience_graph import ExperienceGraph, NoExperienceError, task_model
-from blind_engine.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
-from blind_engine.methods import (
+from blind_engine.loop.critique import Accept, Candidate, Critique
+from blind_engine.loop.episode import BlindCfg, IterationRecord
+from blind_engine.map.occupancy import OccupancyGrid
+from blind_engine.methods.config import MethodCfg
+from blind_engine.methods.experience import build_experience
+from blind_engine.methods.problem import Problem
+from blind_engine.methods.registry import (
     METHOD_NAMES,
     LoopMethod,
     Method,
-    MethodCfg,
-    Problem,
-    build_experience,
     make_method,
     no_experience_result,
 )
-from blind_engine.occupancy import OccupancyGrid
-from blind_engine.robot_model import RobotSpec
+from blind_engine.robot.spec import RobotSpec
+from blind_engine.task.experience import ExperienceGraph, NoExperienceError, task_model
+from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
 from clients.oracle import OracleCritic
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_spec

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.loop.critique import Accept, Candidate, Critique
 
 if TYPE_CHECKING:
     from sim_scenes.ground_truth import Contact, GroundTruth

@@ -55,7 +55,7 @@ from services.zenoh_config import (
 if TYPE_CHECKING:
     import zenoh
 
-    from blind_engine.critique import Accept, Candidate, Critique
+    from blind_engine.loop.critique import Accept, Candidate, Critique
 
 log = logging.getLogger(__name__)
 
@@ -156,8 +156,8 @@ class PlannerService:
 
     def start(self, query_: zenoh.Query) -> SolveReply:
         """Check a solve request and start its session; the reply names the session."""
-        from blind_engine.features import FEATURE_SETS
-        from blind_engine.methods import METHOD_NAMES
+        from blind_engine.methods.registry import METHOD_NAMES
+        from blind_engine.task.features import FEATURE_SETS
 
         if query_.payload is None:
             raise MessageError("solve needs a SolveRequest payload, got none")
@@ -347,8 +347,10 @@ def session_worker(
     die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the planner's to handle; it ends us
     try:
-        from blind_engine.methods import MethodCfg, Problem, make_method
-        from blind_engine.occupancy import OccupancyGrid
+        from blind_engine.map.occupancy import OccupancyGrid
+        from blind_engine.methods.config import MethodCfg
+        from blind_engine.methods.problem import Problem
+        from blind_engine.methods.registry import make_method
         from sim_scenes.robot import planning_spec
 
         task = decode(ProblemMsg, problem)

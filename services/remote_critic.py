@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.loop.critique import Accept, Candidate, Critique
 from services.messages import CandidateMsg, CritiqueMsg, encode
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from blind_engine.robot.frames import FrameKinematics
 from blind_engine.robot.ik import IkCfg, IkResult
 from blind_engine.robot.ik import solve_ik as solve_from
-from blind_engine.robot_model import RobotSpec
+from blind_engine.robot.spec import RobotSpec
 
 #: seeds tried per pose: the given ones first, then uniform random ones within the limits
 SEEDS: int = 40

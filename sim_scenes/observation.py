@@ -13,7 +13,7 @@ import coal
 import numpy as np
 import octomap
 
-from blind_engine.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 #: default OctoMap voxel size, metres (MotionBenchMaker's box scene uses 0.025; REFERENCE.md)
 RESOLUTION = 0.025

@@ -19,7 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull
 
-from blind_engine.occupancy import OccupancyGrid
+from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.robot import planning_spec
 from sim_scenes.scene_spec import Scene, Solid

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from blind_engine.robot_model import RobotSpec
+from blind_engine.robot.spec import RobotSpec
 
 #: our Fetch description: fetch_ros kinematics, primitive collision geometry, no visuals
 FETCH_URDF: Path = Path(__file__).parent / "robots" / "fetch" / "fetch.urdf"

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from blind_engine.occupancy import OCCUPIED
+from blind_engine.map.occupancy import OCCUPIED
 from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.observation import RESOLUTION, Observation, build_octomap, grid_octomap
 from sim_scenes.robot import CAMERA_FRAME, planning_spec

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from blind_engine.kinematics import distance_outside
-from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
+from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
+from blind_engine.robot.spheres import distance_outside
 from sim_scenes.ground_truth import coal_geometry
 from sim_scenes.observation import RESOLUTION, WORKSPACE_BOUNDS, voxel_block
 from sim_scenes.scene_spec import Scene

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from blind_engine.robot_model import RobotSpec
+from blind_engine.robot.spec import RobotSpec
 
 
 class FrameKinematics:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blind_engine.occupancy import FREE, OCCUPIED, OccupancyGrid
+from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
 from sim_scenes.scene import custom_scene
 from sim_scenes.scene_spec import Scene, Solid, pose_matrix
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blind_engine.occupancy import OCCUPIED
+from blind_engine.map.occupancy import OCCUPIED
 from clients.bench_cmd import format_report, summarise, world_grid
 from clients.cli import build_parser
 from sim_scenes.scene import custom_scene

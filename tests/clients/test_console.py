@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blind_engine.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from clients.console import (
     AnswerError,
     Help,

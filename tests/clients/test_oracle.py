@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.robot.frames import FrameKinematics
 from clients.oracle import OracleCritic
 from sim_scenes.ground_truth import GroundTruth

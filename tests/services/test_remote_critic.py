@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-from blind_engine.critique import Accept, Candidate, Critique
+from blind_engine.loop.critique import Accept, Candidate, Critique
 from services.messages import CandidateMsg, CritiqueMsg, decode
 from services.remote_critic import CriticTimeoutError, RemoteCritic, RemoteCriticCfg, SessionInfo
 

@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pytest
 
-from blind_engine.occupancy import FREE, UNKNOWN
+from blind_engine.map.occupancy import FREE, UNKNOWN
 from sim_scenes.observation import Observation, build_octomap
 from sim_scenes.sensing import observe
 from tests.sim_scenes.world_fixtures import WALL_X, wall_scene

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from blind_engine.occupancy import FREE, OCCUPIED, UNKNOWN
+from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN
 from sim_scenes.scene import make_scene
 from sim_scenes.sensing import CameraCfg, ObserveCfg, camera_pose, observe
 from tests.sim_scenes.world_fixtures import WALL_X, inside, wall_scene

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from blind_engine.kinematics import distance_outside
-from blind_engine.occupancy import OCCUPIED
+from blind_engine.map.occupancy import OCCUPIED
+from blind_engine.robot.spheres import distance_outside
 from sim_scenes.ground_truth import coal_geometry
 from sim_scenes.scene import custom_scene
 from sim_scenes.scene_spec import Hazard, Solid, pose_matrix

@@ -1,0 +1,1 @@
+"""Learning the reward from critiques: the likelihood, BIRL's PolicyWalk, the reward learners."""

@@ -1,0 +1,246 @@
+"""Algorithm 1 of the paper: guidance search, guided motion, critique, reward update, repeated.
+
+The loop is generic in three parts so that BLIND and its baselines share it: the task model
+(graph or grid), the motion generator that follows a guidance path (Guided TrajOpt or the
+Cartesian planner) and the reward learner (BIRL, constant penalties, random weights).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from blind_engine.learning.birl import BirlCfg
+from blind_engine.learning.learners import RewardLearner
+from blind_engine.loop.critique import Accept, Candidate, Critic, Critique
+from blind_engine.loop.guidance import bellman_ford_path
+from blind_engine.task.experience import ExperienceCfg
+from blind_engine.task.features import DEFAULT_FEATURES
+from blind_engine.task.model import TaskModel
+
+
+@dataclass(frozen=True)
+class BlindCfg:
+    """Settings of Algorithm 1 shared by BLIND and the baselines built on its loop."""
+
+    #: query budget N_q: failure when this many candidates were critiqued (paper: 20)
+    budget: int = 20
+    #: PolicyWalk settings (alpha, chain length, step, burn-in, thinning)
+    birl: BirlCfg = field(default_factory=BirlCfg)
+    #: "mean" (posterior mean, the default) or "map": which BIRL estimate guides the search
+    estimate: str = "mean"
+    #: feature set name of blind_engine.features.FEATURE_SETS
+    features: str = DEFAULT_FEATURES
+    #: radial-basis centres of the "rbf" set; on Box v6-v19 (one run) 24 centres with the
+    #: paper's x, y, z beside them took 33 queries for the five solved in both, 12 centres 48,
+    #: the paper's set alone 44
+    n_centres: int = 24
+    #: how G_exp is planned; n_trajectories is overridden per task by `trajectories`
+    experience: ExperienceCfg = field(default_factory=ExperienceCfg)
+    #: M per task (paper Sec. VI-A: 7 for Box, 10 for Stove); other tasks use experience's
+    trajectories: tuple[tuple[str, int], ...] = (("box", 7), ("stove", 10))
+    #: reward per unit edge length subtracted in every method (ties go to short paths)
+    length_weight: float = 0.05
+    #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
+    penalty: float = 1.0
+    #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
+    #: is silent): a bad segment is known unsafe, and a node whose every way on was labelled bad
+    #: gets a low value, so the search leaves such dead ends instead of repeating the path
+    #: (Box v0 before this: the same path, bad at one edge, 13 times in 20 queries)
+    bad_edge_penalty: float = 100.0
+    #: weight of the guidance targets' orientation in Guided TrajOpt; 0 constrains position only
+    orientation_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.budget < 1:
+            raise ValueError(f"budget must be at least 1, got {self.budget}")
+        if self.estimate not in ("mean", "map"):
+            raise ValueError(f"estimate must be 'mean' or 'map', got {self.estimate!r}")
+
+    def experience_for(self, task: str) -> ExperienceCfg:
+        """The G_exp settings of a task, with its M."""
+        m = dict(self.trajectories).get(task, self.experience.n_trajectories)
+        return replace(self.experience, n_trajectories=m)
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A trajectory produced from a guidance path, cut into one segment per path edge."""
+
+    success: bool
+    status: str
+    #: joint-space waypoints, shape (T+1, 8)
+    trajectory: np.ndarray
+    #: (start_step, end_step) of each edge of the guidance path
+    segment_steps: tuple[tuple[int, int], ...]
+    #: end-effector position at each waypoint, metres, shape (T+1, 3)
+    ee_positions: np.ndarray
+    #: per guidance target (interior path node), whether the motion reached it
+    targets_met: tuple[bool, ...]
+
+
+class PathFollower(Protocol):
+    """GuidedTrajOpt (Algorithm 1, line 6) or another way to follow a guidance path."""
+
+    def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
+        """A motion from the model's start to its goal configuration through the path's poses."""
+        ...
+
+
+@dataclass(frozen=True, eq=False)
+class IterationRecord:
+    """What happened in one iteration of Algorithm 1."""
+
+    #: 1-based query number
+    iteration: int
+    #: reward weights used for the guidance search, (k,), or None (PBLIND, TRAJOPT)
+    weights: np.ndarray | None
+    #: guidance path P as node indices (empty for TRAJOPT)
+    path: tuple[int, ...]
+    #: the critic's labels per segment, or None when it accepted
+    labels: tuple[bool, ...] | None
+    #: status of the motion generator
+    planner_status: str
+    #: per guidance target, whether the motion reached it
+    targets_met: tuple[bool, ...]
+    #: seconds spent in the guidance search
+    guidance_time: float
+    #: seconds spent in Guided TrajOpt (or the Cartesian planner)
+    planning_time: float
+    #: seconds spent learning from this iteration's critique (BIRL), 0 when accepted
+    learning_time: float
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeResult:
+    """Outcome of one method on one problem with one critic."""
+
+    success: bool
+    status: str
+    #: candidates shown until approval; failures count as the budget; None for TRAJOPT
+    teaching_effort: int | None
+    #: the approved trajectory, (T+1, 8), or None
+    trajectory: np.ndarray | None
+    #: joint-space length of the approved trajectory, rad (torso in m), or None
+    path_length: float | None
+    #: one record per candidate shown
+    records: tuple[IterationRecord, ...]
+    #: method name (blind_engine.methods.METHOD_NAMES)
+    method: str
+    #: feature set of the reward
+    features: str
+
+
+def path_length(trajectory: np.ndarray) -> float:
+    """Joint-space length sum_t ||q_{t+1} - q_t||."""
+    return float(np.linalg.norm(np.diff(trajectory, axis=0), axis=1).sum())
+
+
+class BlindEpisode:
+    """Algorithm 1 (lines 4-12) as a resumable session: `propose`, then `tell` the verdict.
+
+    `run` drives it with a Critic; a service can instead call propose/tell as messages arrive.
+    """
+
+    def __init__(
+        self,
+        model: TaskModel,
+        follower: PathFollower,
+        learner: RewardLearner,
+        cfg: BlindCfg,
+        rng: np.random.Generator,
+        method: str = "blind",
+    ) -> None:
+        self.model, self.follower, self.learner = model, follower, learner
+        self.cfg, self.rng, self.method = cfg, rng, method
+        self.records: list[IterationRecord] = []
+        self._pending: tuple[Candidate, tuple[int, ...], Motion, float, float] | None = None
+        self._outcome: EpisodeResult | None = None
+
+    @property
+    def done(self) -> bool:
+        """Whether the episode has ended (accepted or out of budget)."""
+        return self._outcome is not None
+
+    def propose(self) -> Candidate:
+        """GuidanceSearch and the guided motion (lines 5-6): the next candidate to review."""
+        if self.done or self._pending is not None:
+            raise RuntimeError(
+                f"propose() needs a running episode with no candidate awaiting review "
+                f"(done={self.done}, pending={self._pending is not None})"
+            )
+        t0 = time.perf_counter()
+        weights_reward = self.learner.reward(self.rng)
+        path = bellman_ford_path(self.model, weights_reward)
+        t1 = time.perf_counter()
+        motion = self.follower.follow(self.model, path, self.rng)
+        t2 = time.perf_counter()
+        candidate = Candidate(
+            iteration=len(self.records) + 1,
+            trajectory=motion.trajectory,
+            segment_steps=motion.segment_steps,
+            ee_positions=motion.ee_positions,
+        )
+        self._pending = (candidate, path, motion, t1 - t0, t2 - t1)
+        return candidate
+
+    def tell(self, verdict: Accept | Critique) -> None:
+        """Take the critic's verdict on the pending candidate (lines 7-11)."""
+        if self._pending is None:
+            raise RuntimeError("tell() needs a candidate from propose() first")
+        candidate, path, motion, t_guide, t_plan = self._pending
+        weights = self.learner.weights()
+        t_learn, labels = 0.0, None
+        if isinstance(verdict, Critique):
+            verdict.check(candidate)
+            labels = verdict.labels
+            t0 = time.perf_counter()
+            self.learner.learn(self.model.edge_ids(path), np.array(labels), self.rng)
+            t_learn = time.perf_counter() - t0
+        elif not isinstance(verdict, Accept):
+            raise TypeError(f"a verdict is Accept or Critique, got {type(verdict).__name__}")
+        self._pending = None
+        self.records.append(
+            IterationRecord(
+                iteration=candidate.iteration,
+                weights=weights,
+                path=path,
+                labels=labels,
+                planner_status=motion.status,
+                targets_met=motion.targets_met,
+                guidance_time=t_guide,
+                planning_time=t_plan,
+                learning_time=t_learn,
+            )
+        )
+        if labels is None:
+            self._finish(True, f"accepted at query {candidate.iteration}", motion.trajectory)
+        elif candidate.iteration >= self.cfg.budget:
+            self._finish(False, f"not accepted within the budget of {self.cfg.budget}", None)
+
+    def _finish(self, success: bool, status: str, trajectory: np.ndarray | None) -> None:
+        self._outcome = EpisodeResult(
+            success=success,
+            status=status,
+            teaching_effort=len(self.records) if success else self.cfg.budget,
+            trajectory=trajectory,
+            path_length=None if trajectory is None else path_length(trajectory),
+            records=tuple(self.records),
+            method=self.method,
+            features=self.cfg.features,
+        )
+
+    def result(self) -> EpisodeResult:
+        """The outcome; raises RuntimeError while the episode is still running."""
+        if self._outcome is None:
+            raise RuntimeError(f"episode still running after {len(self.records)} queries")
+        return self._outcome
+
+    def run(self, critic: Critic) -> EpisodeResult:
+        """Propose and review until the critic accepts or the budget is spent."""
+        while not self.done:
+            self.tell(critic.review(self.propose()))
+        return self.result()

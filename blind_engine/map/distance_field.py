@@ -1,0 +1,154 @@
+"""Signed distance to the occupied voxels of the robot's map, interpolated at many points at once.
+
+The planner keeps clear of what it observed and treats unknown space as free, so the field is the
+signed distance to the union of the occupied voxel boxes only. `scipy.ndimage`'s Euclidean
+distance transform finds, for every voxel centre, the nearest voxel of the other kind (outside:
+occupied; inside: free); a query point takes the closest of the boxes found for the 8 voxel
+centres around it, which is exact except where the nearest boxes of all 8 centres miss the
+point's own nearest box (measured against coal in the benchmark notes).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from blind_engine.map.occupancy import OCCUPIED, OccupancyGrid
+
+#: value of the field when the map holds no occupied voxel, metres (farther than any query cares)
+FAR: float = 100.0
+
+
+@dataclass(frozen=True)
+class DistanceFieldCfg:
+    """How the field is built."""
+
+    #: free space added on every side of the grid before the transform, metres; beyond it the
+    #: field is extrapolated by the distance to the padded grid (a lower bound of the truth)
+    padding: float = 0.3
+
+
+class DistanceField:
+    """Signed distance (metres) to the occupied voxels of an `OccupancyGrid`; negative inside."""
+
+    def __init__(self, grid: OccupancyGrid, cfg: DistanceFieldCfg | None = None) -> None:
+        cfg = cfg or DistanceFieldCfg()
+        if cfg.padding < 0:
+            raise ValueError(f"padding must be non-negative, got {cfg.padding}")
+        res = float(grid.resolution)
+        pad = int(np.ceil(cfg.padding / res))
+        occupied = np.pad(grid.states == OCCUPIED, pad, constant_values=False)
+        self.resolution = res
+        #: centre of voxel (0, 0, 0) of the padded grid, metres
+        self.first_centre = grid.origin + (0.5 - pad) * res
+        self.shape = occupied.shape
+        self._upper = self.first_centre + (np.array(self.shape) - 1) * res
+        self.values, nearest = _signed_distance(occupied, res)
+        self._values_flat = self.values.reshape(-1)
+        self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
+        #: centre of the nearest voxel of the other kind, per voxel (flat); None if one kind only
+        self._nearest = None
+        if nearest is not None:
+            self._nearest = self.first_centre + nearest.reshape(3, -1).T * res
+        #: lower bound of the distance at the border of the padded grid, metres
+        if self._nearest is None:  # one kind only: FAR everywhere (or -FAR)
+            self.padding = float(self.values.flat[0])
+        else:
+            self.padding = max(pad - 1, 0) * res
+
+    @property
+    def upper_centre(self) -> np.ndarray:
+        """Centre of the last voxel of the padded grid, metres, shape (3,)."""
+        return self.first_centre + (np.array(self.shape) - 1) * self.resolution
+
+    def query(self, points: np.ndarray, near: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (...,) and its gradient (..., 3) at points (..., 3).
+
+        Points that are surely farther than `near` (by the value of their nearest voxel centre,
+        less half a voxel diagonal) and points outside the padded grid get a lower bound of
+        their distance instead, with a zero gradient or the direction away from the grid.
+        """
+        points = np.asarray(points, dtype=float)
+        lead = points.shape[:-1]
+        p = points.reshape(-1, 3)
+        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
+        gap = p - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        value = self.padding + outside
+        grad = np.zeros_like(p)
+        away = outside > 0
+        grad[away] = gap[away] / outside[away, None]
+        inner = np.flatnonzero(~away) if self._nearest is not None else np.zeros(0, dtype=int)
+        n = np.array(self.shape)
+        if np.isfinite(near) and len(inner):
+            u = np.rint((p[inner] - self.first_centre) / self.resolution).astype(np.int64)
+            u = np.minimum(np.maximum(u, 0), n - 1)
+            bound = self.values[u[:, 0], u[:, 1], u[:, 2]] - 0.87 * self.resolution
+            value[inner] = bound
+            inner = inner[bound < near]
+        if len(inner):
+            value[inner], grad[inner] = self._exact(p[inner])
+        return value.reshape(lead), grad.reshape((*lead, 3))
+
+    def _exact(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance and gradient at points (k, 3) inside the padded grid.
+
+        The candidates are, for each of the 8 voxel centres around a point, the voxel box
+        nearest to that centre of the kind the point is not in (or that voxel itself when it is
+        of that kind); the value is the distance to the closest candidate. It is the exact
+        distance to the union of voxel boxes whenever the point's nearest box is among the
+        candidates, and its gradient is exact; trilinear interpolation of the same values
+        overestimates clearance next to edges and corners by up to half a voxel.
+        """
+        n = np.array(self.shape)
+        res, h = self.resolution, 0.5 * self.resolution
+        u = (p - self.first_centre) / res
+        own = np.minimum(np.maximum(np.rint(u).astype(np.int64), 0), n - 1)
+        inside = self._values_flat[own @ self._strides] < 0
+        base = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), np.maximum(n - 2, 0))
+        flat_base = base @ self._strides
+        best = np.full(len(p), np.inf)
+        closest = np.zeros_like(p)
+        for corner in itertools.product((0, 1), repeat=3):
+            flat = flat_base + int(np.dot(corner, self._strides))
+            same = (self._values_flat[flat] < 0) == inside
+            own_centre = self.first_centre + (base + corner) * res
+            centre = np.where(same[:, None], self._nearest[flat], own_centre)
+            point = np.minimum(np.maximum(p, centre - h), centre + h)
+            gap = p - point
+            d = np.einsum("ka,ka->k", gap, gap)
+            better = d < best
+            best[better] = d[better]
+            closest[better] = point[better]
+        dist = np.sqrt(best)
+        direction = (p - closest) / np.maximum(dist, 1e-12)[:, None]
+        sign = np.where(inside, -1.0, 1.0)
+        return sign * dist, sign[:, None] * direction
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (...,) at points (..., 3)."""
+        return self.query(points)[0]
+
+
+def _signed_distance(occupied: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed distance from each voxel centre to the nearest voxel box of the other kind, and
+    that box's index (3, nx, ny, nz); None when the grid holds one kind only."""
+    if not occupied.any():
+        return np.full(occupied.shape, FAR), None
+    if occupied.all():
+        return np.full(occupied.shape, -FAR), None
+    out, near_out = _distance_to_boxes(~occupied, res)
+    inside, near_in = _distance_to_boxes(occupied, res)
+    return np.where(occupied, -inside, out), np.where(occupied, near_in, near_out)
+
+
+def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from the centres where mask is true to the nearest voxel box where it is false,
+    and the index of that voxel."""
+    _, nearest = ndimage.distance_transform_edt(mask, return_indices=True)
+    grid = np.indices(mask.shape)
+    gap = np.maximum(np.abs(grid - nearest) * res - 0.5 * res, 0.0)
+    return np.sqrt(np.sum(gap**2, axis=0)), nearest.astype(np.int32)

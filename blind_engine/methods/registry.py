@@ -1,0 +1,191 @@
+"""BLIND and the baselines of Tables I and II behind one `Method` interface.
+
+| name            | task model        | motion from the guidance | reward update     |
+|-----------------|-------------------|--------------------------|-------------------|
+| blind           | experience graph  | Guided TrajOpt           | BIRL              |
+| grid_gto        | workspace grid    | Guided TrajOpt           | BIRL              |
+| graph_cartesian | experience graph  | Cartesian planner (IK)   | BIRL              |
+| grid_cartesian  | workspace grid    | Cartesian planner (IK)   | BIRL ([9]-ext.)   |
+| pblind          | experience graph  | Guided TrajOpt           | constant penalty  |
+| rblind          | experience graph  | Guided TrajOpt           | random weights    |
+| trajopt         | none              | TrajOpt, random init     | none (one shot)   |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner, RewardLearner
+from blind_engine.loop.critique import Accept, Candidate, Critic
+from blind_engine.loop.episode import BlindEpisode, EpisodeResult, IterationRecord, path_length
+from blind_engine.methods.cartesian import CartesianPlanner
+from blind_engine.methods.config import MethodCfg
+from blind_engine.methods.experience import plan_experience
+from blind_engine.methods.followers import GuidedFollower
+from blind_engine.methods.problem import Problem
+from blind_engine.methods.world import world_of
+from blind_engine.robot.spec import RobotSpec
+from blind_engine.task.experience import NoExperienceError, task_model
+from blind_engine.task.features import make_features
+from blind_engine.task.grid import grid_task_model
+from blind_engine.trajopt.solver import random_initial_trajectory
+
+METHOD_NAMES: tuple[str, ...] = (
+    "blind",
+    "grid_gto",
+    "graph_cartesian",
+    "grid_cartesian",
+    "pblind",
+    "rblind",
+    "trajopt",
+)
+
+
+class Method(Protocol):
+    """A way to find a trajectory the critic accepts."""
+
+    #: one of METHOD_NAMES
+    name: str
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Propose candidates to the critic until it accepts or the budget is spent."""
+        ...
+
+
+def no_experience_result(name: str, cfg: MethodCfg, reason: str) -> EpisodeResult:
+    """A graph method's outcome in a world where G_exp could not be planned: nothing to show
+    the critic, a failure counted at the budget."""
+    return EpisodeResult(
+        success=False,
+        status=f"no experience graph: {reason}",
+        teaching_effort=cfg.blind.budget,
+        trajectory=None,
+        path_length=None,
+        records=(),
+        method=name,
+        features=cfg.blind.features,
+    )
+
+
+@dataclass(frozen=True)
+class LoopMethod:
+    """A method on Algorithm 1's loop: a task model, a motion generator and a reward learner."""
+
+    name: str
+    robot: RobotSpec
+    cfg: MethodCfg
+    #: "graph" (experience graph) or "grid" (workspace grid)
+    model: str
+    #: "guided" (Guided TrajOpt) or "cartesian" (sequential IK)
+    motion: str
+    #: "birl", "penalty" or "random"
+    learner: str
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Build the task model (planning G_exp if the problem has none), then run the loop."""
+        c = self.cfg.blind
+        world = world_of(self.robot, problem.grid, self.cfg)
+        start_pose, goal_pose = problem.start_pose, problem.goal_pose
+
+        def features(points: np.ndarray):
+            return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
+
+        if self.model == "graph":
+            try:
+                graph = problem.experience or plan_experience(world, problem, rng)
+            except NoExperienceError as err:
+                return no_experience_result(self.name, self.cfg, str(err))
+            model = task_model(
+                graph, problem.start, problem.goal, start_pose, goal_pose, features, c.length_weight
+            )
+        else:
+            model = grid_task_model(
+                world.field,
+                problem.start,
+                problem.goal,
+                start_pose,
+                goal_pose,
+                features,
+                c.length_weight,
+                self.cfg.grid,
+            )
+        if self.motion == "guided":
+            follower = GuidedFollower(world, c.orientation_weight)
+        else:
+            follower = CartesianPlanner(
+                world.kinematics, world.frames, world.field, self.cfg.cartesian
+            )
+        learner: RewardLearner
+        if self.learner == "birl":
+            learner = BirlLearner(model, c.birl, c.estimate, c.bad_edge_penalty)
+        elif self.learner == "penalty":
+            learner = PenaltyLearner(model, c.penalty)
+        else:
+            learner = RandomLearner(model, c.birl.bound)
+        return BlindEpisode(model, follower, learner, c, rng, self.name).run(critic)
+
+
+@dataclass(frozen=True)
+class TrajOptMethod:
+    """TRAJOPT: plain TrajOpt from a random initialisation; one candidate, success if accepted."""
+
+    name: str
+    robot: RobotSpec
+    cfg: MethodCfg
+
+    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+        """Plan once on the observed map and let the critic judge the whole trajectory."""
+        world = world_of(self.robot, problem.grid, self.cfg)
+        n = self.cfg.trajopt.n_steps
+        init = random_initial_trajectory(
+            problem.start, problem.goal, n, self.robot.lower, self.robot.upper, rng
+        )
+        result = world.planner.solve(problem.start, problem.goal, (), init)
+        candidate = Candidate(1, result.trajectory, ((0, n),), world.ee_poses(result.trajectory)[0])
+        verdict = critic.review(candidate)
+        accepted = isinstance(verdict, Accept)
+        record = IterationRecord(
+            iteration=1,
+            weights=None,
+            path=(),
+            labels=None if accepted else verdict.labels,
+            planner_status=result.status,
+            targets_met=(),
+            guidance_time=0.0,
+            planning_time=result.solve_time,
+            learning_time=0.0,
+        )
+        return EpisodeResult(
+            success=accepted,
+            status="accepted" if accepted else "rejected by the critic",
+            teaching_effort=None,
+            trajectory=result.trajectory if accepted else None,
+            path_length=path_length(result.trajectory) if accepted else None,
+            records=(record,),
+            method=self.name,
+            features=self.cfg.blind.features,
+        )
+
+
+_LOOPS = {
+    "blind": ("graph", "guided", "birl"),
+    "grid_gto": ("grid", "guided", "birl"),
+    "graph_cartesian": ("graph", "cartesian", "birl"),
+    "grid_cartesian": ("grid", "cartesian", "birl"),
+    "pblind": ("graph", "guided", "penalty"),
+    "rblind": ("graph", "guided", "random"),
+}
+
+
+def make_method(name: str, robot: RobotSpec, cfg: MethodCfg | None = None) -> Method:
+    """The method called `name` (one of METHOD_NAMES) for a robot."""
+    cfg = cfg or MethodCfg()
+    if name == "trajopt":
+        return TrajOptMethod(name, robot, cfg)
+    if name not in _LOOPS:
+        raise ValueError(f"unknown method {name!r}; choose one of {', '.join(METHOD_NAMES)}")
+    model, motion, learner = _LOOPS[name]
+    return LoopMethod(name, robot, cfg, model, motion, learner)

@@ -1,0 +1,1 @@
+"""The discrete task model: the experience graph, the workspace grid and their edge features."""

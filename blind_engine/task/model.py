@@ -1,0 +1,129 @@
+"""The discrete task model of Sec. V-A: a deterministic MDP on a DAG of end-effector states.
+
+Transitions are deterministic: an edge is an action. Built on the experience graph
+(`blind_engine.task.experience`) or on a workspace grid (`blind_engine.task.grid`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from blind_engine.task.features import linear_reward
+
+
+@dataclass(frozen=True, eq=False)
+class TaskModel:
+    """A deterministic MDP on a DAG: nodes with end-effector poses, edges (actions) with features.
+
+    Edges are stored sorted by the source's height (longest edge count to the goal), so the
+    exact DP of Q* runs over contiguous slices, one numpy pass per height.
+    """
+
+    #: end-effector position of each node, metres, shape (n, 3)
+    positions: np.ndarray
+    #: end-effector rotation of each node, shape (n, 3, 3), or None (grid cells)
+    rotations: np.ndarray | None
+    #: joint configuration of each node, shape (n, 8), or None (grid cells)
+    configs: np.ndarray | None
+    #: normalised time in [0, 1] of each node, shape (n,), or None (times follow path order)
+    times: np.ndarray | None
+    #: source node of each edge, shape (E,)
+    src: np.ndarray
+    #: destination node of each edge, shape (E,)
+    dst: np.ndarray
+    #: phi(s, a) of each edge, shape (E, k)
+    features: np.ndarray
+    #: names of the feature columns
+    feature_names: tuple[str, ...]
+    #: distance moved along each edge (joint space rad for the graph, metres for the grid), (E,)
+    edge_length: np.ndarray
+    #: fixed reward per unit of edge_length, subtracted so equal-valued paths prefer short ones
+    length_weight: float
+    #: index of the start node
+    start: int
+    #: index of the goal node
+    goal: int
+    #: longest edge count from each node to the goal, shape (n,) (derived)
+    height: np.ndarray = field(init=False, repr=False)
+    #: end of each height's edge slice, shape (max height,) (derived)
+    edge_cuts: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n, E = len(self.positions), len(self.src)
+        if self.features.shape != (E, len(self.feature_names)) or self.dst.shape != (E,):
+            raise ValueError(
+                f"{E} edges need dst ({E},) and features ({E}, {len(self.feature_names)}), "
+                f"got {self.dst.shape} and {self.features.shape}"
+            )
+        if not (0 <= self.start < n and 0 <= self.goal < n):
+            raise ValueError(f"start {self.start} and goal {self.goal} must be nodes of 0..{n - 1}")
+        pairs = self.src.astype(np.int64) * n + self.dst
+        if len(np.unique(pairs)) != E:
+            raise ValueError("edges must be unique (src, dst) pairs")
+        height = _heights(n, self.src, self.dst, self.goal)
+        order = np.lexsort((self.src, height[self.src]))
+        for name in ("src", "dst", "features", "edge_length"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name))[order])
+        object.__setattr__(self, "height", height)
+        h = height[self.src]
+        object.__setattr__(
+            self, "edge_cuts", np.searchsorted(h, np.arange(1, h.max() + 1), side="right")
+        )
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of states."""
+        return len(self.positions)
+
+    @property
+    def n_edges(self) -> int:
+        """Number of actions over all states."""
+        return len(self.src)
+
+    def reward(self, weights: np.ndarray) -> np.ndarray:
+        """Edge rewards (E,): w . phi(s, a) minus length_weight times the edge's length."""
+        return linear_reward(weights, self.features) - self.length_weight * self.edge_length
+
+    def height_slices(self) -> list[slice]:
+        """Edge slices by source height 1, 2, ...: each depends only on earlier ones in DP."""
+        cuts = np.concatenate([[0], self.edge_cuts])
+        return [slice(int(a), int(b)) for a, b in itertools.pairwise(cuts)]
+
+    def edge_ids(self, path: tuple[int, ...]) -> np.ndarray:
+        """Indices of the edges along a node path."""
+        lookup = {
+            (int(s), int(d)): e for e, (s, d) in enumerate(zip(self.src, self.dst, strict=True))
+        }
+        try:
+            return np.array([lookup[(a, b)] for a, b in itertools.pairwise(path)])
+        except KeyError as err:
+            raise ValueError(f"path {path} uses the missing edge {err.args[0]}") from None
+
+
+def _heights(n: int, src: np.ndarray, dst: np.ndarray, goal: int) -> np.ndarray:
+    """Longest edge count from each node to the goal; raises if not a DAG or goal unreachable."""
+    out_deg = np.bincount(src, minlength=n)
+    order = np.argsort(dst, kind="stable")
+    starts = np.searchsorted(dst[order], np.arange(n + 1))
+    height = np.full(n, -1, dtype=np.int64)
+    remaining = out_deg.copy()
+    height[goal] = 0
+    if out_deg[goal]:
+        raise ValueError(f"the goal {goal} must have no out-edges, it has {out_deg[goal]}")
+    frontier, done = [goal], 0
+    while frontier:
+        v = frontier.pop()
+        done += 1
+        for e in order[starts[v] : starts[v + 1]]:
+            u = src[e]
+            height[u] = max(height[u], height[v] + 1)
+            remaining[u] -= 1
+            if remaining[u] == 0:
+                frontier.append(int(u))
+    if done != n:
+        stuck = np.flatnonzero(remaining > 0)[:10]
+        raise ValueError(f"not a DAG whose every node reaches the goal: e.g. nodes {stuck}")
+    return height

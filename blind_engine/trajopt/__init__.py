@@ -1,0 +1,1 @@
+"""TrajOpt and Guided TrajOpt: sequential convex optimisation of joint-space trajectories."""

@@ -1,0 +1,111 @@
+"""Guided TrajOpt, formulation (1) of the paper: TrajOpt plus end-effector pose targets (1d).
+
+The trajectory is seeded through IK solutions of the targets. When the solve ends in collision,
+the targets it did not meet are dropped and the problem is solved again (all of them if every
+target was met): a target that cannot be reached without collision is reported unmet and never
+makes the solve fail.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from blind_engine.map.distance_field import DistanceField
+from blind_engine.robot.ik import solve_ik
+from blind_engine.robot.spec import RobotSpec
+from blind_engine.trajopt.config import TrajOptCfg
+from blind_engine.trajopt.poses import GuidanceCfg, PoseTarget, PoseTerm
+from blind_engine.trajopt.result import Profile, TrajOptResult
+from blind_engine.trajopt.solver import TrajOpt
+
+
+class GuidedTrajOpt(TrajOpt):
+    """TrajOpt with end-effector pose targets along the trajectory (Guided TrajOpt, (1))."""
+
+    def __init__(
+        self,
+        robot: RobotSpec,
+        field: DistanceField,
+        cfg: TrajOptCfg | None = None,
+        guidance: GuidanceCfg | None = None,
+    ) -> None:
+        super().__init__(robot, field, cfg)
+        self.guidance = guidance or GuidanceCfg()
+
+    def solve(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        targets: Sequence[PoseTarget] = (),
+        init: np.ndarray | None = None,
+    ) -> TrajOptResult:
+        """Optimise a trajectory that passes the targets where it can while staying safe."""
+        for target in targets:
+            if not 0 <= target.step <= self.cfg.n_steps:
+                raise ValueError(f"target step {target.step} is outside 0..{self.cfg.n_steps}")
+        targets = tuple(targets)
+        active = targets
+        runs = []
+        seeding = 0.0
+        while True:
+            terms = (PoseTerm(self.frames, active, self.guidance),) if active else ()
+            t0 = time.perf_counter()
+            seed = init if init is not None or not active else self.seed(start, goal, active)
+            seeding += time.perf_counter() - t0
+            runs.append(self._optimise(start, goal, seed, terms))
+            if runs[-1].success or not active:
+                break
+            # targets that hold at a colliding result are kept; the others are dropped, and
+            # if all hold, every target goes: collision avoidance wins over guidance
+            met = terms[0].met(runs[-1].trajectory)
+            active = tuple(t for t, ok in zip(active, met, strict=True) if ok and not all(met))
+        final = runs[-1]
+        status = final.status if len(runs) == 1 else f"{final.status} after dropping targets"
+        return dataclasses.replace(
+            final,
+            status=status,
+            targets_met=PoseTerm(self.frames, targets, self.guidance).met(final.trajectory)
+            if targets
+            else (),
+            iterations=sum(r.iterations for r in runs),
+            qp_solves=sum(r.qp_solves for r in runs),
+            solve_time=sum(r.solve_time for r in runs) + seeding,
+            profile=Profile(
+                *(sum(getattr(r.profile, f) for r in runs) for f in ("fk", "distance", "qp")),
+                sum(r.profile.other for r in runs) + seeding,
+            ),
+        )
+
+    def seed(
+        self, start: np.ndarray, goal: np.ndarray, targets: Sequence[PoseTarget]
+    ) -> np.ndarray:
+        """Initial trajectory (T+1, dof): straight in joint space between start, an IK solution
+        of each target (damped least squares from the straight line, within the joint limits,
+        ignoring collisions) and goal, so that the optimiser starts near the guidance."""
+        n, robot = self.cfg.n_steps, self.robot
+        straight = np.linspace(start, goal, n + 1)
+        steps, knots = [0], [start]
+        for target in sorted(targets, key=lambda t: t.step):
+            if not 0 < target.step < n or target.step == steps[-1]:
+                continue
+            weight = target.orientation_weight
+            solved = solve_ik(
+                self.frames,
+                target.position,
+                target.rotation,
+                straight[target.step],
+                self.guidance.seed_ik,
+                weight,
+            )
+            steps.append(target.step)
+            knots.append(solved.q)
+        steps.append(n)
+        knots.append(goal)
+        grid = np.arange(n + 1)
+        return np.stack(
+            [np.interp(grid, steps, np.array(knots)[:, d]) for d in range(robot.dof)], 1
+        )

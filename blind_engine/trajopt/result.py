@@ -1,0 +1,49 @@
+"""What a TrajOpt solve returns: the trajectory, why the optimiser stopped, and where time went."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Where the solve time went, seconds."""
+
+    #: kinematics: sphere centres and Jacobian rows
+    fk: float
+    #: distance-field and sphere-pair distance queries
+    distance: float
+    #: QP assembly, PIQP set-up and solves
+    qp: float
+    #: the rest (bookkeeping, pose terms)
+    other: float
+
+
+@dataclass(frozen=True, eq=False)
+class TrajOptResult:
+    """Outcome of one TrajOpt solve."""
+
+    #: waypoints q_0..q_T, shape (T+1, dof)
+    trajectory: np.ndarray
+    #: constraints hold within constraint_tol (pose targets may still be unmet)
+    success: bool
+    #: why the optimisation stopped
+    status: str
+    #: SQP iterations (linearisations)
+    iterations: int
+    #: wall time, seconds
+    solve_time: float
+    #: largest violation of d_s (m) or of the step bound (rad); 0 when all hold
+    max_violation: float
+    #: per pose target, whether it was met within tolerance (empty for plain TrajOpt)
+    targets_met: tuple[bool, ...]
+    #: joint-space path length: sum of the norms of the steps, rad
+    path_length: float
+    #: smoothness cost (1a)
+    cost: float
+    #: PIQP solves, including those of rejected trust-region steps
+    qp_solves: int
+    #: time spent per part
+    profile: Profile

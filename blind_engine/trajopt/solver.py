@@ -1,0 +1,194 @@
+"""TrajOpt on PIQP: sequential convex optimisation of a joint-space trajectory (Schulman et al.).
+
+Formulation (1) of the paper without the pose terms: smoothness cost (1a), fixed start and goal
+(1b), signed distance of every robot sphere to the observed occupied voxels at least d_s (1c) at
+every waypoint and at interpolated configurations between waypoints (so that nothing tunnels
+through a thin wall), self-collision of non-adjacent links, joint limits and a bound on each
+joint's step (the constraints live in `blind_engine.collision_constraints`). Nonconvex
+constraints enter each QP linearised, as l1 penalties with slacks; a trust region follows the
+ratio of true to model improvement, and the penalty grows until the constraints hold.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+
+from blind_engine.map.distance_field import DistanceField
+from blind_engine.robot.frames import FrameKinematics
+from blind_engine.robot.spec import RobotSpec
+from blind_engine.trajopt.config import TrajOptCfg
+from blind_engine.trajopt.constraints import Evaluation, TrajectoryConstraints
+from blind_engine.trajopt.qp import PenaltyRows, TrajectoryQP, smoothness
+from blind_engine.trajopt.result import Profile, TrajOptResult
+
+
+class Term(Protocol):
+    """An extra penalised term of the merit, e.g. the pose constraints (1d) of Guided TrajOpt."""
+
+    def penalty(self, trajectory: np.ndarray, mu: float) -> float:
+        """Weighted l1 violation of the term at a trajectory, given the collision penalty mu."""
+
+    def rows(self, trajectory: np.ndarray, mu: float) -> PenaltyRows:
+        """The term linearised at a trajectory."""
+
+    def satisfied(self, trajectory: np.ndarray) -> bool:
+        """Whether the term holds within its tolerance (if not, the penalty keeps growing)."""
+
+
+def random_initial_trajectory(
+    start: np.ndarray,
+    goal: np.ndarray,
+    n_steps: int,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Start to a uniform random via-point at the middle step to goal, straight in joint space."""
+    via = rng.uniform(lower, upper)
+    half = n_steps // 2
+    first = np.linspace(start, via, half + 1)
+    second = np.linspace(via, goal, n_steps - half + 1)
+    return np.vstack([first, second[1:]])
+
+
+class TrajOpt:
+    """Plain TrajOpt on the observed map: formulation (1) without the pose terms (1d)."""
+
+    def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg | None = None):
+        self.robot, self.field = robot, field
+        self.cfg = cfg or TrajOptCfg()
+        self.constraints = TrajectoryConstraints(robot, field, self.cfg)
+        self.kinematics = self.constraints.kinematics
+        self.frames = FrameKinematics(robot)
+        eps = self.cfg.qp_tolerance
+        self._qp_settings = {
+            "eps_abs": eps,
+            "eps_rel": eps,
+            "eps_duality_gap_abs": eps,
+            "eps_duality_gap_rel": eps,
+        }
+
+    def solve(
+        self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None = None
+    ) -> TrajOptResult:
+        """Optimise from a straight joint-space line (or `init`, (T+1, dof)) to a trajectory."""
+        return self._optimise(start, goal, init, ())
+
+    def _measure(
+        self, traj: np.ndarray, terms: Sequence[Term], mu: float
+    ) -> tuple[Evaluation, float]:
+        """Constraint values at a trajectory and its merit: cost plus weighted violations."""
+        ev = self.constraints.evaluate(traj)
+        extra = sum(term.penalty(traj, mu) for term in terms)
+        return ev, smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
+
+    def _optimise(
+        self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None, terms: Sequence[Term]
+    ) -> TrajOptResult:
+        c, robot = self.cfg, self.robot
+        t_begin = time.perf_counter()
+        constraints = self.constraints
+        constraints.times = {"fk": 0.0, "distance": 0.0}
+        qp_time = 0.0
+        start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
+        constraints.prepare(start, goal)
+        if init is None:
+            traj = np.linspace(start, goal, c.n_steps + 1)
+        else:
+            traj = np.array(init, dtype=float)
+            if traj.shape != (c.n_steps + 1, robot.dof):
+                raise ValueError(
+                    f"init must have shape {(c.n_steps + 1, robot.dof)}, got {traj.shape}"
+                )
+            traj = np.clip(traj, robot.lower, robot.upper)
+            traj[0], traj[-1] = start, goal
+        mu, trust = c.penalty_init, c.trust_init
+        ev, merit = self._measure(traj, terms, mu)
+        iterations = qp_solves = 0
+        last_error = np.inf
+        status = ""
+        while not status:
+            converged = False
+            while not converged and iterations < c.max_iterations:
+                iterations += 1
+                groups = constraints.rows(traj, ev, mu) + [t.rows(traj, mu) for t in terms]
+                t1 = time.perf_counter()
+                qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
+                qp_time += time.perf_counter() - t1
+                while True:
+                    lo = np.maximum(traj[1:-1] - trust, robot.lower)
+                    hi = np.minimum(traj[1:-1] + trust, robot.upper)
+                    t1 = time.perf_counter()
+                    sol = qp.solve(lo, hi)
+                    qp_time += time.perf_counter() - t1
+                    qp_solves += 1
+                    model_gain = merit - sol.model_merit
+                    if sol.status != "PIQP_SOLVED" and model_gain <= 0:
+                        converged, status = True, f"QP failed ({sol.status})"
+                        break
+                    if model_gain < c.min_improvement:
+                        converged = True
+                        break
+                    new_ev, new_merit = self._measure(sol.trajectory, terms, mu)
+                    if merit - new_merit > c.improve_ratio * model_gain:
+                        traj, ev, merit = sol.trajectory, new_ev, new_merit
+                        trust = min(trust * c.trust_expand, c.trust_max)
+                        break
+                    trust *= c.trust_shrink
+                    if trust < c.trust_min:
+                        converged = True
+                        break
+            if status:
+                break
+            hold = ev.worst <= c.constraint_tol
+            met = all(term.satisfied(traj) for term in terms)
+            verdict = "constraints hold" if hold else "constraints violated"
+            if hold and not met:
+                verdict += ", targets unmet"
+            # terms' raw error (penalty at unit weight): a larger penalty only helps while it falls
+            error = sum(term.penalty(traj, 1.0) for term in terms)
+            stalled = hold and error > (1 - c.min_term_progress) * last_error
+            last_error = error
+            if hold and met:
+                status = "converged" if converged else "iteration limit, constraints hold"
+            elif stalled:
+                status = f"converged, {verdict}"
+            elif iterations >= c.max_iterations:
+                status = f"iteration limit, {verdict}"
+            elif mu * c.penalty_factor > c.penalty_max:
+                status = f"penalty limit, {verdict}"
+            else:
+                mu *= c.penalty_factor
+                trust = max(trust, c.trust_init)
+                ev, merit = self._measure(traj, terms, mu)
+        elapsed = time.perf_counter() - t_begin
+        fk, distance = constraints.times["fk"], constraints.times["distance"]
+        profile = Profile(fk, distance, qp_time, max(elapsed - fk - distance - qp_time, 0.0))
+        result = TrajOptResult(
+            trajectory=traj,
+            success=ev.worst <= c.constraint_tol,
+            status=status,
+            iterations=iterations,
+            solve_time=elapsed,
+            max_violation=float(ev.worst),
+            targets_met=(),
+            path_length=float(np.linalg.norm(np.diff(traj, axis=0), axis=1).sum()),
+            cost=smoothness(traj),
+            qp_solves=qp_solves,
+            profile=profile,
+        )
+        return result
+
+    def _check_endpoint(self, q: np.ndarray, name: str) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        robot = self.robot
+        if q.shape != (robot.dof,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"{name} must be {robot.dof} finite numbers, got {q!r}")
+        tol = 1e-9
+        if np.any(q < robot.lower - tol) or np.any(q > robot.upper + tol):
+            raise ValueError(f"{name} {q.round(4)} is outside the joint limits")
+        return np.clip(q, robot.lower, robot.upper)

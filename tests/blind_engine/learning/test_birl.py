@@ -1,0 +1,121 @@
+"""BIRL: exact Q* on the DAG, the critique likelihood in log space, PolicyWalk's behaviour."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+
+from blind_engine.learning.birl import BirlCfg, policy_walk
+from blind_engine.learning.likelihood import CritiqueLikelihood, QSolver
+from blind_engine.task.experience import ExperienceCfg
+from blind_engine.task.model import TaskModel
+from tests.blind_engine.task_models import dp_path, make_graph, make_model
+
+
+def tiny_mdp() -> TaskModel:
+    """Start 0 -> {1, 2, goal 3}; 1 -> {2, 3}; 2 -> 3; one feature per edge."""
+    src, dst = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
+    return TaskModel(
+        positions=np.zeros((4, 3)),
+        rotations=None,
+        configs=None,
+        times=None,
+        src=src,
+        dst=dst,
+        features=np.array([[0.5, 0.0], [0.0, 1.0], [0.2, 0.2], [1.0, 0.0], [0.0, 0.3], [0.7, 0.7]]),
+        feature_names=("a", "b"),
+        edge_length=np.ones(6),
+        length_weight=0.1,
+        start=0,
+        goal=3,
+    )
+
+
+def direct_q(model: TaskModel, reward: np.ndarray) -> dict[tuple[int, int], float]:
+    """Q* by plain recursion over successors, for comparison."""
+    R = {(int(s), int(d)): float(r) for s, d, r in zip(model.src, model.dst, reward, strict=True)}
+
+    def value(v: int) -> float:
+        return 0.0 if v == model.goal else max(r + value(d) for (s, d), r in R.items() if s == v)
+
+    return {(s, d): r + value(d) for (s, d), r in R.items()}
+
+
+def test_dp_matches_recursion_and_likelihood_matches_direct_formula() -> None:
+    model = tiny_mdp()
+    w = np.array([0.3, -0.6])
+    reward = model.reward(w)
+    Q, V = QSolver(model).solve(reward)
+    q_direct = direct_q(model, reward)
+    for e in range(model.n_edges):
+        assert Q[e] == pytest.approx(q_direct[(int(model.src[e]), int(model.dst[e]))])
+    assert V[model.start] == pytest.approx(max(Q[model.src == model.start]))
+
+    alpha = 7.0
+    labelled = [((0, 1), True), ((0, 2), False), ((1, 3), False), ((2, 3), True)]
+    edges = np.array([model.edge_ids(pair)[0] for pair, _ in labelled])
+    good = np.array([g for _, g in labelled])
+    got = CritiqueLikelihood(QSolver(model), edges, good, alpha)(reward)
+    expect = 0.0
+    for (s, d), is_good in labelled:
+        alts = [q for (s2, _), q in q_direct.items() if s2 == s]
+        if len(alts) == 1:
+            continue  # edge (2, 3) is the only action of 2: uninformative
+        p = np.exp(alpha * q_direct[(s, d)] - logsumexp(alpha * np.array(alts)))
+        expect += np.log(p) if is_good else np.log(1 - p)
+    assert got == pytest.approx(expect, rel=1e-10)
+
+
+def test_bad_likelihood_stays_finite_when_the_edge_dominates() -> None:
+    model = tiny_mdp()
+    e = model.edge_ids((0, 1))
+    lik = CritiqueLikelihood(QSolver(model), e, np.array([False]), alpha=1e4)
+    value = lik(model.reward(np.array([1.0, -1.0])))
+    assert np.isfinite(value) and value < -100
+
+
+def test_bad_critique_makes_the_critiqued_edge_less_rewarding() -> None:
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    model = make_model(make_graph(cfg=ExperienceCfg(n_trajectories=6, waypoints=6)), start, goal)
+    k = model.features.shape[1]
+    path = dp_path(model, model.reward(np.zeros(k)))
+    edges = model.edge_ids(path)
+    bad = edges[2]
+    good = np.ones(len(edges), dtype=bool)
+    good[2] = False
+    result = policy_walk(model, edges, good, BirlCfg(), np.random.default_rng(0))
+
+    def advantage(w: np.ndarray) -> float:
+        Q, _ = QSolver(model).solve(model.reward(w))
+        others = (model.src == model.src[bad]) & (np.arange(model.n_edges) != bad)
+        return float(Q[bad] - Q[others].max())
+
+    assert advantage(result.mean) < advantage(np.zeros(k)) - 0.05
+    assert bad not in model.edge_ids(dp_path(model, model.reward(result.mean)))
+    assert 0.05 < result.acceptance_rate < 0.95
+
+
+def test_policy_walk_is_reproducible_and_fast() -> None:
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    model = make_model(make_graph(cfg=ExperienceCfg(n_trajectories=10, waypoints=8)), start, goal)
+    path = dp_path(model, model.reward(np.zeros(model.features.shape[1])))
+    edges = model.edge_ids(path)
+    good = np.arange(len(edges)) % 2 == 0
+    cfg = BirlCfg()
+    t0 = time.perf_counter()
+    a = policy_walk(model, edges, good, cfg, np.random.default_rng(5))
+    elapsed = time.perf_counter() - t0
+    b = policy_walk(model, edges, good, cfg, np.random.default_rng(5))
+    np.testing.assert_array_equal(a.samples, b.samples)
+    np.testing.assert_array_equal(a.map, b.map)
+    assert len(a.samples) == (cfg.chain_length - cfg.burn_in + cfg.thin - 1) // cfg.thin
+    assert np.all(np.abs(a.samples) <= cfg.bound + 1e-12)
+    assert elapsed < 1.0, f"PolicyWalk took {elapsed:.2f} s on {model.n_nodes} nodes"
+
+
+def test_bad_config_is_rejected() -> None:
+    with pytest.raises(ValueError, match="burn_in"):
+        BirlCfg(chain_length=10, burn_in=10)

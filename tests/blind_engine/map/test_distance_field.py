@@ -1,0 +1,105 @@
+"""The signed-distance field of the observed map against exact distances to its voxel boxes."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pytest
+
+from blind_engine.map.distance_field import FAR, DistanceField
+from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+
+RES = 0.025
+
+
+def speckled_grid(rng: np.random.Generator) -> OccupancyGrid:
+    """A thin wall, a slab and scattered single voxels in unknown space."""
+    states = np.full((40, 40, 40), UNKNOWN, dtype=np.uint8)
+    states[10:12, 5:35, 5:35] = OCCUPIED
+    states[22:30, 15:25, 8:11] = OCCUPIED
+    idx = rng.integers(0, 40, (40, 3))
+    states[idx[:, 0], idx[:, 1], idx[:, 2]] = OCCUPIED
+    return OccupancyGrid(np.array([0.1, -0.5, 0.2]), RES, states)
+
+
+def exact_distance(grid: OccupancyGrid, points: np.ndarray) -> np.ndarray:
+    """Brute force: distance from each point to the union of the occupied voxel boxes."""
+    centres = grid.occupied_points()
+    gap = np.maximum(np.abs(points[:, None] - centres[None]) - grid.resolution / 2, 0.0)
+    return np.sqrt((gap**2).sum(axis=2)).min(axis=1)
+
+
+def test_matches_exact_distance_to_voxel_boxes_near_obstacles() -> None:
+    rng = np.random.default_rng(0)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    points = grid.origin + rng.uniform(0, 40 * RES, (4000, 3))
+    value = field.distance(points)
+    truth = exact_distance(grid, points)
+    near = (truth > 0) & (truth < 0.06)
+    assert near.sum() > 500
+    assert np.abs(value[near] - truth[near]).max() < 1e-9
+    # farther out the candidate boxes may miss the nearest one: never an underestimate, rarely off
+    mid = (truth > 0) & (truth < 0.15)
+    error = value[mid] - truth[mid]
+    assert error.min() > -1e-9
+    assert np.mean(error > 1e-9) < 0.01
+    assert error.max() < 0.2 * RES
+
+
+def test_agrees_with_coal_octree_distances() -> None:
+    rng = np.random.default_rng(1)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    tree = coal.CollisionObject(coal.makeOctree(grid.occupied_points(), RES), coal.Transform3s())
+    points = grid.origin + rng.uniform(0, 40 * RES, (200, 3))
+    probe = coal.Sphere(1e-4)
+    truth = []
+    for p in points:
+        obj = coal.CollisionObject(probe, coal.Transform3s(np.eye(3), p))
+        truth.append(coal.distance(obj, tree, coal.DistanceRequest(), coal.DistanceResult()))
+    truth = np.array(truth) + 1e-4
+    outside = truth > 1e-3
+    assert np.abs(field.distance(points[outside]) - truth[outside]).max() < 1e-6
+
+
+def test_negative_inside_and_gradient_points_out() -> None:
+    rng = np.random.default_rng(2)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    inside = np.array([[0.1 + 10.5 * RES, -0.5 + 20 * RES, 0.2 + 20 * RES]])
+    value, grad = field.query(inside)
+    assert value[0] == pytest.approx(-0.5 * RES)
+    assert grad[0] == pytest.approx([-1.0, 0.0, 0.0])
+
+
+def test_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(3)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    points = grid.origin + rng.uniform(0, 40 * RES, (300, 3))
+    value, grad = field.query(points)
+    points, grad = points[np.abs(value) > 0.005], grad[np.abs(value) > 0.005]
+    eps = 1e-6
+    for axis in range(3):
+        step = np.zeros(3)
+        step[axis] = eps
+        fd = (field.distance(points + step) - field.distance(points - step)) / (2 * eps)
+        # the field is exact, so it is smooth away from ties between nearest boxes
+        assert np.median(np.abs(fd - grad[:, axis])) < 1e-6
+
+
+def test_unknown_space_is_free_and_far_points_are_lower_bounds() -> None:
+    states = np.full((20, 20, 20), UNKNOWN, dtype=np.uint8)
+    states[:, :, :2] = FREE
+    empty = DistanceField(OccupancyGrid(np.zeros(3), RES, states))
+    assert np.all(empty.distance(np.random.default_rng(4).uniform(-1, 1, (50, 3))) >= FAR)
+    rng = np.random.default_rng(5)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    points = grid.origin + rng.uniform(-0.5, 1.5, (2000, 3))
+    bound, _ = field.query(points, near=0.05)
+    exact = exact_distance(grid, points)
+    assert np.all(bound <= exact + 1e-9)
+    close = (exact > 0) & (exact < 0.05)
+    assert np.abs(bound[close] - exact[close]).max() < 1e-9

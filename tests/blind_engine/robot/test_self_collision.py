@@ -1,0 +1,51 @@
+"""Self-collision distances of the Fetch: conservative against the exact checker, exact rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blind_engine.robot.kinematics import SphereKinematics
+from blind_engine.robot.self_collision import SelfCollision
+from sim_scenes.ground_truth import GroundTruth
+from sim_scenes.robot import TUCK, planning_spec
+from sim_scenes.scene import custom_scene
+
+HEAD = (0.0, 0.6)
+
+
+@pytest.fixture(scope="module")
+def model() -> SelfCollision:
+    return SelfCollision(SphereKinematics(planning_spec(head=HEAD)))
+
+
+def test_every_exact_self_contact_is_seen(model: SelfCollision) -> None:
+    robot = model.kinematics.robot
+    truth = GroundTruth(custom_scene((), TUCK, TUCK, head=HEAD))
+    qs = np.random.default_rng(0).uniform(robot.lower, robot.upper, (300, robot.dof))
+    hits = [any(c.kind == "self" for c in truth.check(q)) for q in qs]
+    assert sum(hits) >= 10
+    contacts = model.contacts(model.kinematics.evaluate(qs), 0.0)
+    seen = np.zeros(len(qs), dtype=bool)
+    seen[contacts.config] = True
+    assert np.all(seen[np.array(hits)])
+
+
+def test_rows_match_finite_differences(model: SelfCollision) -> None:
+    kin = model.kinematics
+    qs = np.linspace(TUCK, np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 12)
+    batch = kin.evaluate(qs)
+    contacts = model.contacts(batch, 0.05)
+    assert len(contacts.config) > 20
+    rows = model.rows(batch, contacts)
+    eps = 1e-6
+    for d in range(kin.robot.dof):
+        moved = qs.copy()
+        moved[:, d] += eps
+        after = model.contacts(kin.evaluate(moved), np.inf)
+        lookup = dict(zip(zip(after.config, after.key, strict=True), after.value, strict=True))
+        fd = np.array([lookup[(m, k)] for m, k in zip(contacts.config, contacts.key, strict=True)])
+        fd = (fd - contacts.value) / eps
+        # distances are smooth except at ties between nearest boxes of the body fields
+        assert np.median(np.abs(fd - rows[:, d])) < 1e-5
+        assert np.mean(np.abs(fd - rows[:, d]) < 1e-4) > 0.95
