@@ -73,17 +73,18 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     from blind_engine.trajopt.guided import GuidedTrajOpt
     from blind_engine.trajopt.solver import TrajOpt, random_initial_trajectory
     from sim_scenes.ground_truth import GroundTruth
-    from sim_scenes.robot import planning_spec
+    from sim_scenes.robot import planning_geometry
     from sim_scenes.scene import make_scene
     from sim_scenes.sensing import observe
 
     scene = make_scene(task, variation)
-    robot = planning_spec(head=scene.head)
+    geometry = planning_geometry(scene.head)
+    robot = geometry.robot
     truth = GroundTruth(scene)
     field = DistanceField(observe(scene).to_grid())
-    seen = TrajOpt(robot, field)
-    guided = GuidedTrajOpt(robot, field, seen.cfg)
-    full = TrajOpt(robot, DistanceField(world_grid(scene)), seen.cfg)
+    seen = TrajOpt(geometry, field)
+    guided = GuidedTrajOpt(geometry, field, seen.cfg)
+    full = TrajOpt(geometry, DistanceField(world_grid(scene)), seen.cfg)
 
     def safe(trajectory: np.ndarray) -> bool:
         return not any(truth.check_trajectory(trajectory))

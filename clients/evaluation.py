@@ -28,21 +28,19 @@ from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.loop.episode import BlindCfg, IterationRecord
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.methods.config import MethodCfg
-from blind_engine.methods.experience import build_experience
+from blind_engine.methods.experience import plan_experience
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.registry import (
     METHOD_NAMES,
-    LoopMethod,
-    Method,
     make_method,
     no_experience_result,
 )
-from blind_engine.robot.spec import RobotSpec
+from blind_engine.methods.world import World
 from blind_engine.task.experience import ExperienceGraph, NoExperienceError, task_model
 from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
 from clients.oracle import OracleCritic
 from sim_scenes.ground_truth import GroundTruth
-from sim_scenes.robot import planning_spec
+from sim_scenes.robot import planning_geometry
 from sim_scenes.scene import Scene, make_scene
 from sim_scenes.sensing import observe
 
@@ -186,15 +184,24 @@ def method_cfg(cfg: EvalCfg) -> MethodCfg:
 
 @dataclass(frozen=True, eq=False)
 class PreparedWorld:
-    """What every episode on one (task, variation) shares: the scene, the map, the truth."""
+    """What every episode on one (task, variation) shares: the scene, the map, the truth, and
+    the planners' world on that map."""
 
     scene: Scene
-    robot: RobotSpec
     #: the robot's observed map, from one scan at the start configuration
     grid: OccupancyGrid
     truth: GroundTruth
+    #: distance field and planners on the map, shared by every method
+    planning: World
     #: seconds the preparation took
     prepare_time: float
+
+    def problem(self, experience: ExperienceGraph | None = None) -> Problem:
+        """The world's planning problem, with a G_exp planned in it earlier or none."""
+        s = self.scene
+        return Problem(
+            s.start_q, s.goal_q, s.start_pose, s.goal_pose, self.grid, s.planning, experience
+        )
 
 
 @lru_cache(maxsize=4)
@@ -205,16 +212,11 @@ def prepare_world(task: str, variation: int) -> PreparedWorld:
     grid = observe(scene).to_grid()
     return PreparedWorld(
         scene=scene,
-        robot=planning_spec(head=scene.head),
         grid=grid,
         truth=GroundTruth(scene),
+        planning=World(planning_geometry(scene.head), grid, MethodCfg().trajopt),
         prepare_time=time.perf_counter() - start,
     )
-
-
-def uses_experience(method: Method) -> bool:
-    """Whether a method plans on the experience graph (the others ignore it)."""
-    return isinstance(method, LoopMethod) and method.model == "graph"
 
 
 def experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
@@ -239,14 +241,12 @@ def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str,
     world = prepare_world(task, variation)
     seed = world_seed(cfg.seed, task, variation)
     start = time.perf_counter()
-    scene = world.scene
-    problem = Problem(
-        scene.start_q, scene.goal_q, scene.start_pose, scene.goal_pose, world.grid, task
-    )
     path = experience_path(cfg, task, variation)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        graph = build_experience(world.robot, problem, method_cfg(cfg), np.random.default_rng(seed))
+        graph = plan_experience(
+            world.planning, world.problem(), method_cfg(cfg), np.random.default_rng(seed)
+        )
     except NoExperienceError as err:
         graph, path, content = None, no_experience_path(cfg, task, variation), str(err).encode()
     else:
@@ -345,7 +345,9 @@ def reward_graph(
         scene.goal_q,
         scene.start_pose,
         scene.goal_pose,
-        lambda points: make_features(c.features, scene.task, world.grid, points, c.n_centres),
+        lambda points: make_features(
+            c.features, world.grid, points, c.n_centres, scene.planning.unknown_space_feature
+        ),
         c.length_weight,
     )
     return {
@@ -364,9 +366,9 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     misses = prepare_world.cache_info().misses
     world = prepare_world(episode.task, episode.variation)
     prepare_time = world.prepare_time if prepare_world.cache_info().misses > misses else 0.0
-    method = make_method(episode.method, world.robot, mcfg)
+    method = make_method(episode.method, mcfg)
     graph, reason = None, None
-    if uses_experience(method):
+    if method.uses_experience:
         start = time.perf_counter()
         graph, reason = experience_of(cfg, episode.task, episode.variation)
         prepare_time += time.perf_counter() - start
@@ -374,16 +376,8 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
     start = time.perf_counter()
     if reason is None:
-        problem = Problem(
-            scene.start_q,
-            scene.goal_q,
-            scene.start_pose,
-            scene.goal_pose,
-            world.grid,
-            episode.task,
-            graph,
-        )
-        result = method.run(problem, critic, np.random.default_rng(episode.seed))
+        rng = np.random.default_rng(episode.seed)
+        result = method.run(world.planning, world.problem(graph), critic, rng)
     else:
         result = no_experience_result(episode.method, mcfg, reason)
     wall_time = time.perf_counter() - start
@@ -524,7 +518,7 @@ def run_planned(
     done = load_records(path, planned, cfg)
     todo = [e for e in planned if e.key not in done]
     methods = sorted({e.method for e in planned})
-    graph_methods = [m for m in methods if uses_experience(make_method(m, planning_spec()))]
+    graph_methods = [m for m in methods if make_method(m).uses_experience]
     tasks = list(dict.fromkeys(e.task for e in planned))
     worlds = sorted(
         {(e.task, e.variation) for e in todo if e.method in graph_methods},

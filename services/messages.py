@@ -268,6 +268,16 @@ class ProblemMsg(Message):
     start_pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
     #: gripper pose at the goal, shape (4, 4)
     goal_pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
+    #: the task's planning settings (blind_engine.methods.problem.TaskSettings): M trajectories
+    #: of its experience graph, and whether unknown space is a feature of the paper's set
+    experience_trajectories: int
+    unknown_space_feature: bool
+
+    def validate(self) -> None:
+        if self.experience_trajectories < 1:
+            raise MessageError(
+                f"experience_trajectories must be >= 1, got {self.experience_trajectories}"
+            )
 
 
 @dataclass(frozen=True, eq=False)

@@ -351,25 +351,28 @@ def session_worker(
         from blind_engine.methods.config import MethodCfg
         from blind_engine.methods.problem import Problem
         from blind_engine.methods.registry import make_method
-        from sim_scenes.robot import planning_spec
+        from blind_engine.methods.world import World
+        from services.world import task_settings
+        from sim_scenes.robot import planning_geometry
 
         task = decode(ProblemMsg, problem)
         seen = decode(Observation, observation)
         grid = OccupancyGrid(seen.grid_origin, seen.resolution, seen.grid_states)
-        robot = planning_spec(head=(float(task.head[0]), float(task.head[1])))
+        geometry = planning_geometry((float(task.head[0]), float(task.head[1])))
         base = MethodCfg()
         blind_cfg = replace(
             base.blind, budget=request.budget, features=request.features or base.blind.features
         )
-        method = make_method(request.method, robot, replace(base, blind=blind_cfg))
+        method = make_method(request.method, replace(base, blind=blind_cfg))
         outcome = method.run(
+            World(geometry, grid, base.trajopt),
             Problem(
                 start=task.start_q,
                 goal=task.goal_q,
                 start_pose=task.start_pose,
                 goal_pose=task.goal_pose,
                 grid=grid,
-                task=task.task,
+                task=task_settings(task),
             ),
             PipeCritic(conn),
             np.random.default_rng(request.seed),

@@ -39,6 +39,7 @@ from services.zenoh_config import (
 if TYPE_CHECKING:
     import zenoh
 
+    from blind_engine.methods.problem import TaskSettings
     from sim_scenes.scene_spec import Scene
 
 log = logging.getLogger(__name__)
@@ -58,6 +59,8 @@ def problem_message(world: str, scene: Scene) -> ProblemMsg:
         goal_q=scene.goal_q,
         start_pose=scene.start_pose,
         goal_pose=scene.goal_pose,
+        experience_trajectories=scene.planning.experience_trajectories,
+        unknown_space_feature=scene.planning.unknown_space_feature,
     )
 
 
@@ -99,6 +102,16 @@ def scene_from_messages(problem: ProblemMsg, truth: Truth) -> Scene:
         goal_q=problem.goal_q,
         start_pose=problem.start_pose,
         goal_pose=problem.goal_pose,
+        planning=task_settings(problem),
+    )
+
+
+def task_settings(problem: ProblemMsg) -> TaskSettings:
+    """The engine's planning settings of a world's problem."""
+    from blind_engine.methods.problem import TaskSettings
+
+    return TaskSettings(
+        problem.task, problem.experience_trajectories, problem.unknown_space_feature
     )
 
 
@@ -181,7 +194,7 @@ def execute_in_sapien(scene: Scene, trajectory: np.ndarray) -> ExecuteReply:
     configurations with the ground truth, as hazards are not physical).
     """
     from sim_scenes.ground_truth import GroundTruth
-    from sim_scenes.robot import ARM_WITH_TORSO, planning_spec
+    from sim_scenes.robot import ARM_WITH_TORSO
     from sim_scenes.sapien_scene import build_sapien_scene
 
     world = build_sapien_scene(scene, robot_q=trajectory[0])
@@ -194,7 +207,7 @@ def execute_in_sapien(scene: Scene, trajectory: np.ndarray) -> ExecuteReply:
     names = [j.name for j in active]
     index = [names.index(name) for name in ARM_WITH_TORSO]
     group = [active[i] for i in index]
-    limits = planning_spec(head=scene.head).max_velocity
+    limits = scene.robot.max_velocity
     truth = GroundTruth(scene)
     contacts: set[str] = set()
     worst, steps = 0.0, 0

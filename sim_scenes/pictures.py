@@ -21,7 +21,6 @@ from scipy.spatial import ConvexHull
 
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.robot.frames import FrameKinematics
-from sim_scenes.robot import planning_spec
 from sim_scenes.scene_spec import Scene, Solid
 from sim_scenes.sensing import camera_pose
 
@@ -51,7 +50,7 @@ def _outline(ax: Axes, points: np.ndarray, h: int, v: int, **style: object) -> N
 
 def arm_points(scene: Scene, q: np.ndarray) -> np.ndarray:
     """Joint origins and the gripper frame (n, 3) of the arm at configuration q, base to tip."""
-    return FrameKinematics(planning_spec(head=scene.head)).joint_origins(q)
+    return FrameKinematics(scene.robot).joint_origins(q)
 
 
 def _top(solid: Solid) -> float:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.spec import RobotSpec
 
 #: our Fetch description: fetch_ros kinematics, primitive collision geometry, no visuals
@@ -140,14 +141,20 @@ def load_fetch() -> Fetch:
     return Fetch(FETCH_URDF, model, collision, _disabled_pairs(model, collision))
 
 
-def fetch_sapien_urdf() -> str:
-    """Path of the URDF for SAPIEN's loader: the same file, which has no <visual> elements."""
-    return str(FETCH_URDF)
-
-
 def planning_spec(head: tuple[float, float] = (0.0, 0.0)) -> RobotSpec:
     """The `arm_with_torso` group as the planner sees it, with the head locked at (pan, tilt)."""
     return _planning_spec(float(head[0]), float(head[1]))
+
+
+def planning_geometry(head: tuple[float, float] = (0.0, 0.0)) -> RobotGeometry:
+    """The planning group's spheres and self-collision model at a head pose (default covering),
+    built once per head pose (~1-2 s) and shared by every planner of this process."""
+    return _planning_geometry(float(head[0]), float(head[1]))
+
+
+@functools.cache
+def _planning_geometry(pan: float, tilt: float) -> RobotGeometry:
+    return RobotGeometry.build(_planning_spec(pan, tilt))
 
 
 @functools.cache

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import sapien
 
-from sim_scenes.robot import ARM_WITH_TORSO, fetch_sapien_urdf
+from sim_scenes.robot import ARM_WITH_TORSO, FETCH_URDF
 from sim_scenes.scene_spec import Scene, Solid
 
 #: SAPIEN cylinders lie along their local x axis; ours along z: turn x onto z (-90 deg about y)
@@ -61,7 +61,7 @@ def _add_solid(scene: sapien.Scene, solid: Solid) -> None:
 def _load_robot(scene: sapien.Scene) -> sapien.physx.PhysxArticulation:
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    robot = loader.load(fetch_sapien_urdf())
+    robot = loader.load(str(FETCH_URDF))
     for link in robot.links:
         for shape in link.collision_shapes:
             shape.set_collision_groups([1, 1, _ROBOT_GROUP, 0])

@@ -8,6 +8,7 @@ IK for every variation, collision-free (solids, hazards and self) in the full wo
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import tomllib
 from collections.abc import Mapping
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from blind_engine.methods.problem import TaskSettings
 from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.scene_spec import (
     Hazard,
@@ -114,9 +116,23 @@ def task_from_mapping(data: Mapping[str, Any]) -> TaskSpec:
             hinges=hinges,
             seed=int(data.get("seed", 0)),
             sensing=data.get("sensing", "camera"),
+            planning=_planning(data),
         )
     except KeyError as err:
         raise SceneError(f"task description {data.get('name', '?')!r} lacks key {err}") from err
+
+
+def _planning(data: Mapping[str, Any]) -> TaskSettings:
+    """The [planning] table of a task description (every key optional)."""
+    table = data.get("planning", {})
+    known = {f.name for f in dataclasses.fields(TaskSettings)} - {"name"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise SceneError(
+            f"task description {data['name']!r}: unknown [planning] keys {unknown}; "
+            f"known: {sorted(known)}"
+        )
+    return TaskSettings(data["name"], **table)
 
 
 def load_task(path: Path) -> TaskSpec:
@@ -207,6 +223,7 @@ def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
         start_pose=frames.pose(start_q),
         goal_pose=frames.pose(goal_q),
         sensing=spec.sensing,
+        planning=spec.planning,
     )
 
 

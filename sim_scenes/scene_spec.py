@@ -7,11 +7,15 @@ A `TaskSpec` is the nominal description of a task as written in `sim_scenes/task
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from blind_engine.methods.problem import TaskSettings
+from blind_engine.robot.spec import RobotSpec
 
 Shape = Literal["box", "cylinder"]
 SHAPES: tuple[str, ...] = ("box", "cylinder")
@@ -245,8 +249,14 @@ class TaskSpec:
     seed: int = 0
     #: what the planner's map comes from (one of SENSING)
     sensing: str = "camera"
+    #: what the planner is told of the task besides its map (the description's [planning])
+    planning: TaskSettings | None = None
 
     def __post_init__(self) -> None:
+        if self.planning is None:
+            object.__setattr__(self, "planning", TaskSettings(self.name))
+        if self.planning.name != self.name:
+            raise ValueError(f"task {self.name!r}: planning settings of {self.planning.name!r}")
         if self.sensing not in SENSING:
             raise ValueError(
                 f"task {self.name!r}: sensing must be one of {SENSING}, got {self.sensing!r}"
@@ -287,8 +297,12 @@ class Scene:
     goal_pose: np.ndarray
     #: what the planner's map comes from (one of SENSING)
     sensing: str = "camera"
+    #: what the planner is told of the task besides its map
+    planning: TaskSettings | None = None
 
     def __post_init__(self) -> None:
+        if self.planning is None:
+            object.__setattr__(self, "planning", TaskSettings(self.task))
         if self.sensing not in SENSING:
             raise ValueError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
         object.__setattr__(self, "solids", tuple(self.solids))
@@ -298,6 +312,13 @@ class Scene:
             object.__setattr__(self, name, _readonly(getattr(self, name), (8,), name))
         for name in ("start_pose", "goal_pose"):
             object.__setattr__(self, name, _checked_pose(getattr(self, name), name))
+
+    @functools.cached_property
+    def robot(self) -> RobotSpec:
+        """The planning group as the planner sees it, with the head at this scene's angles."""
+        from sim_scenes.robot import planning_spec
+
+        return planning_spec(head=self.head)
 
     def solid(self, name: str) -> Solid:
         """The solid called `name`; raises KeyError listing the names otherwise."""

@@ -17,7 +17,7 @@ import numpy as np
 from blind_engine.map.occupancy import OCCUPIED
 from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.observation import RESOLUTION, Observation, build_octomap, grid_octomap
-from sim_scenes.robot import CAMERA_FRAME, planning_spec
+from sim_scenes.robot import CAMERA_FRAME
 from sim_scenes.scene_spec import Scene
 
 
@@ -108,7 +108,7 @@ class RaycastSensor:
 
 def camera_pose(scene: Scene, q: np.ndarray) -> np.ndarray:
     """Pose (4x4) of the head camera at the scene's head angles and configuration q (8,)."""
-    return FrameKinematics(planning_spec(head=scene.head)).pose(q, CAMERA_FRAME)
+    return FrameKinematics(scene.robot).pose(q, CAMERA_FRAME)
 
 
 def observe(

@@ -8,7 +8,7 @@ Cartesian planner) and the reward learner (BIRL, constant penalties, random weig
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -34,14 +34,10 @@ class BlindCfg:
     estimate: str = "mean"
     #: feature set name of blind_engine.features.FEATURE_SETS
     features: str = DEFAULT_FEATURES
-    #: radial-basis centres of the "rbf" set; on Box v6-v19 (one run) 24 centres with the
-    #: paper's x, y, z beside them took 33 queries for the five solved in both, 12 centres 48,
-    #: the paper's set alone 44
+    #: radial-basis centres of the "rbf" set
     n_centres: int = 24
-    #: how G_exp is planned; n_trajectories is overridden per task by `trajectories`
+    #: how G_exp's trajectories become nodes (M is the task's)
     experience: ExperienceCfg = field(default_factory=ExperienceCfg)
-    #: M per task (paper Sec. VI-A: 7 for Box, 10 for Stove); other tasks use experience's
-    trajectories: tuple[tuple[str, int], ...] = (("box", 7), ("stove", 10))
     #: reward per unit edge length subtracted in every method (ties go to short paths)
     length_weight: float = 0.05
     #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
@@ -49,7 +45,6 @@ class BlindCfg:
     #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
     #: is silent): a bad segment is known unsafe, and a node whose every way on was labelled bad
     #: gets a low value, so the search leaves such dead ends instead of repeating the path
-    #: (Box v0 before this: the same path, bad at one edge, 13 times in 20 queries)
     bad_edge_penalty: float = 100.0
     #: weight of the guidance targets' orientation in Guided TrajOpt; 0 constrains position only
     orientation_weight: float = 0.0
@@ -59,11 +54,6 @@ class BlindCfg:
             raise ValueError(f"budget must be at least 1, got {self.budget}")
         if self.estimate not in ("mean", "map"):
             raise ValueError(f"estimate must be 'mean' or 'map', got {self.estimate!r}")
-
-    def experience_for(self, task: str) -> ExperienceCfg:
-        """The G_exp settings of a task, with its M."""
-        m = dict(self.trajectories).get(task, self.experience.n_trajectories)
-        return replace(self.experience, n_trajectories=m)
 
 
 @dataclass(frozen=True, eq=False)

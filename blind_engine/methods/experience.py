@@ -6,17 +6,16 @@ import numpy as np
 
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.problem import Problem
-from blind_engine.methods.world import World, world_of
-from blind_engine.robot.spec import RobotSpec
+from blind_engine.methods.world import World
 from blind_engine.task.experience import ExperienceGraph, build_experience_graph
 from blind_engine.trajopt.poses import PoseTarget
 from blind_engine.trajopt.solver import random_initial_trajectory
 
 
-def build_experience(
-    robot: RobotSpec, problem: Problem, cfg: MethodCfg, rng: np.random.Generator
+def plan_experience(
+    world: World, problem: Problem, cfg: MethodCfg, rng: np.random.Generator
 ) -> ExperienceGraph:
-    """CreateGexp for a problem: M solves on its observed map (build_experience_graph).
+    """CreateGexp for a problem: M solves on its observed map (`build_experience_graph`).
 
     Problem 0 is the task's own, solved by plain TrajOpt. TrajOpt's smoothness cost is convex,
     so where the observed map leaves room it falls back to the same line from any
@@ -30,12 +29,7 @@ def build_experience(
     (the Stove's kitchen) the initialisation picks one, so each problem starts from TRAJOPT's
     random via-point trajectory.
     """
-    return plan_experience(world_of(robot, problem.grid, cfg), problem, rng)
-
-
-def plan_experience(world: World, problem: Problem, rng: np.random.Generator) -> ExperienceGraph:
-    """build_experience in an existing World of the problem."""
-    robot, cfg = world.robot, world.cfg
+    robot = world.robot
     goal_pose = problem.goal_pose
     ends = np.vstack([problem.start_pose[:3, 3], goal_pose[:3, 3]])
     lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
@@ -66,4 +60,5 @@ def plan_experience(world: World, problem: Problem, rng: np.random.Generator) ->
         result = world.planner.solve(start, problem.goal, targets, init)
         return result.trajectory if result.success else None
 
-    return build_experience_graph(plan, world.ee_poses, cfg.blind.experience_for(problem.task), rng)
+    m = problem.task.experience_trajectories
+    return build_experience_graph(plan, world.ee_poses, m, cfg.blind.experience, rng)

@@ -16,7 +16,7 @@ class GuidedFollower:
 
     def __init__(self, world: World, orientation_weight: float) -> None:
         self.world, self.orientation_weight = world, orientation_weight
-        self.n_steps = world.cfg.trajopt.n_steps
+        self.n_steps = world.planner.cfg.n_steps
 
     def follow(self, model: TaskModel, path: tuple[int, ...], rng: np.random.Generator) -> Motion:
         """Pose targets at the path's interior nodes; initialised through their configurations

@@ -10,6 +10,26 @@ from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.task.experience import ExperienceGraph
 
 
+@dataclass(frozen=True)
+class TaskSettings:
+    """What the planner is told of a task besides its map: the `[planning]` table of the task's
+    description, so that no planning code depends on a task's name."""
+
+    #: the task's name, for records and logs
+    name: str
+    #: trajectories M of its experience graph (paper Sec. VI-A: 7 for Box, 10 for Stove)
+    experience_trajectories: int = 7
+    #: whether the share of a segment in unobserved space is one of the paper's features (a map
+    #: sensed by a camera has unknown space worth learning about; a map given as geometry not)
+    unknown_space_feature: bool = True
+
+    def __post_init__(self) -> None:
+        if self.experience_trajectories < 1:
+            raise ValueError(
+                f"experience_trajectories must be at least 1, got {self.experience_trajectories}"
+            )
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """One motion planning problem on the robot's observed map."""
@@ -23,8 +43,8 @@ class Problem:
     goal_pose: np.ndarray
     #: the observed map
     grid: OccupancyGrid
-    #: task name ("box", "stove", ...): picks M and the paper's feature set
-    task: str
+    #: the task's planning settings (M, which features apply)
+    task: TaskSettings
     #: a G_exp planned earlier in the same world, reused as Algorithm 1 allows; None: plan one
     experience: ExperienceGraph | None = None
 

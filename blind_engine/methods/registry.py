@@ -26,8 +26,7 @@ from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
 from blind_engine.methods.followers import GuidedFollower
 from blind_engine.methods.problem import Problem
-from blind_engine.methods.world import world_of
-from blind_engine.robot.spec import RobotSpec
+from blind_engine.methods.world import World
 from blind_engine.task.experience import NoExperienceError, task_model
 from blind_engine.task.features import make_features
 from blind_engine.task.grid import grid_task_model
@@ -49,10 +48,26 @@ class Method(Protocol):
 
     #: one of METHOD_NAMES
     name: str
+    cfg: MethodCfg
 
-    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+    @property
+    def uses_experience(self) -> bool:
+        """Whether the method plans on the experience graph (the others ignore it)."""
+        ...
+
+    def run(
+        self, world: World, problem: Problem, critic: Critic, rng: np.random.Generator
+    ) -> EpisodeResult:
         """Propose candidates to the critic until it accepts or the budget is spent."""
         ...
+
+
+def _check_world(world: World, cfg: MethodCfg) -> None:
+    """ValueError unless the world's planner has the method's TrajOpt settings."""
+    if world.planner.cfg != cfg.trajopt:
+        raise ValueError(
+            "the world's planner was built with other TrajOpt settings than the method's"
+        )
 
 
 def no_experience_result(name: str, cfg: MethodCfg, reason: str) -> EpisodeResult:
@@ -75,7 +90,6 @@ class LoopMethod:
     """A method on Algorithm 1's loop: a task model, a motion generator and a reward learner."""
 
     name: str
-    robot: RobotSpec
     cfg: MethodCfg
     #: "graph" (experience graph) or "grid" (workspace grid)
     model: str
@@ -84,18 +98,26 @@ class LoopMethod:
     #: "birl", "penalty" or "random"
     learner: str
 
-    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+    @property
+    def uses_experience(self) -> bool:
+        """Whether the task model is the experience graph."""
+        return self.model == "graph"
+
+    def run(
+        self, world: World, problem: Problem, critic: Critic, rng: np.random.Generator
+    ) -> EpisodeResult:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
+        _check_world(world, self.cfg)
         c = self.cfg.blind
-        world = world_of(self.robot, problem.grid, self.cfg)
         start_pose, goal_pose = problem.start_pose, problem.goal_pose
 
         def features(points: np.ndarray):
-            return make_features(c.features, problem.task, problem.grid, points, c.n_centres)
+            unknown = problem.task.unknown_space_feature
+            return make_features(c.features, problem.grid, points, c.n_centres, unknown)
 
         if self.model == "graph":
             try:
-                graph = problem.experience or plan_experience(world, problem, rng)
+                graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
             except NoExperienceError as err:
                 return no_experience_result(self.name, self.cfg, str(err))
             model = task_model(
@@ -133,15 +155,19 @@ class TrajOptMethod:
     """TRAJOPT: plain TrajOpt from a random initialisation; one candidate, success if accepted."""
 
     name: str
-    robot: RobotSpec
     cfg: MethodCfg
+    #: TRAJOPT plans no experience graph
+    uses_experience = False
 
-    def run(self, problem: Problem, critic: Critic, rng: np.random.Generator) -> EpisodeResult:
+    def run(
+        self, world: World, problem: Problem, critic: Critic, rng: np.random.Generator
+    ) -> EpisodeResult:
         """Plan once on the observed map and let the critic judge the whole trajectory."""
-        world = world_of(self.robot, problem.grid, self.cfg)
+        _check_world(world, self.cfg)
         n = self.cfg.trajopt.n_steps
+        robot = world.robot
         init = random_initial_trajectory(
-            problem.start, problem.goal, n, self.robot.lower, self.robot.upper, rng
+            problem.start, problem.goal, n, robot.lower, robot.upper, rng
         )
         result = world.planner.solve(problem.start, problem.goal, (), init)
         candidate = Candidate(1, result.trajectory, ((0, n),), world.ee_poses(result.trajectory)[0])
@@ -180,12 +206,12 @@ _LOOPS = {
 }
 
 
-def make_method(name: str, robot: RobotSpec, cfg: MethodCfg | None = None) -> Method:
-    """The method called `name` (one of METHOD_NAMES) for a robot."""
+def make_method(name: str, cfg: MethodCfg | None = None) -> Method:
+    """The method called `name` (one of METHOD_NAMES) with its settings."""
     cfg = cfg or MethodCfg()
     if name == "trajopt":
-        return TrajOptMethod(name, robot, cfg)
+        return TrajOptMethod(name, cfg)
     if name not in _LOOPS:
         raise ValueError(f"unknown method {name!r}; choose one of {', '.join(METHOD_NAMES)}")
     model, motion, learner = _LOOPS[name]
-    return LoopMethod(name, robot, cfg, model, motion, learner)
+    return LoopMethod(name, cfg, model, motion, learner)

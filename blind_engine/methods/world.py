@@ -2,26 +2,27 @@
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from blind_engine.map.distance_field import DistanceField
 from blind_engine.map.occupancy import OccupancyGrid
-from blind_engine.methods.config import MethodCfg
-from blind_engine.robot.spec import RobotSpec
+from blind_engine.robot.geometry import RobotGeometry
+from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.guided import GuidedTrajOpt
 
 
 class World:
-    """What every method needs of a problem's world: the field, kinematics and the planners."""
+    """A robot on one observed map: the distance field (~0.4 s to build) and the planners.
 
-    def __init__(self, robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> None:
-        self.robot, self.cfg = robot, cfg
+    Built once per map by whoever holds it (an evaluation worker per world, a planner's session
+    worker per session) and handed to every method run on it.
+    """
+
+    def __init__(self, geometry: RobotGeometry, grid: OccupancyGrid, cfg: TrajOptCfg) -> None:
+        self.robot, self.grid = geometry.robot, grid
         self.field = DistanceField(grid)
-        #: plain TrajOpt when solved without targets; one instance, since covering the robot
-        #: with spheres takes about a second
-        self.planner = GuidedTrajOpt(robot, self.field, cfg.trajopt)
+        #: plain TrajOpt when solved without targets
+        self.planner = GuidedTrajOpt(geometry, self.field, cfg)
         self.kinematics = self.planner.kinematics
         self.frames = self.planner.frames
 
@@ -36,13 +37,3 @@ class World:
         """End-effector positions (n, 3) and rotations (n, 3, 3) at configurations (n, 8)."""
         poses = self.frames.poses(qs)
         return poses[:, :3, 3], poses[:, :3, :3]
-
-
-@functools.lru_cache(maxsize=1)
-def world_of(robot: RobotSpec, grid: OccupancyGrid, cfg: MethodCfg) -> World:
-    """The World of a robot, map and settings, built once while the same objects come back (every
-    episode on one world of an evaluation worker): its distance field takes ~0.4 s. Robots and
-    grids compare by identity, and the cache holds them, so an entry never serves another map.
-    One entry: the evaluation runs a world's episodes in a row, and a planner service, whose
-    sessions bring new maps, keeps only the last World (~46 MB) alive."""
-    return World(robot, grid, cfg)

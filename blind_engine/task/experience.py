@@ -25,10 +25,8 @@ EePoses = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 @dataclass(frozen=True)
 class ExperienceCfg:
-    """How G_exp is made: M problems near the task's, solved from seeded random initialisations."""
+    """How G_exp's trajectories are cut into nodes and how often a failed one is retried."""
 
-    #: trajectories M (the paper: 7 for Box, 10 for Stove)
-    n_trajectories: int = 7
     #: interior waypoints kept per trajectory, at times k / (K + 1), k = 1..K
     waypoints: int = 8
     #: planning attempts allowed per trajectory before giving up on filling all M
@@ -109,18 +107,23 @@ class NoExperienceError(RuntimeError):
 
 
 def build_experience_graph(
-    plan: TrajectoryPlanner, ee_poses: EePoses, cfg: ExperienceCfg, rng: np.random.Generator
+    plan: TrajectoryPlanner,
+    ee_poses: EePoses,
+    n_trajectories: int,
+    cfg: ExperienceCfg,
+    rng: np.random.Generator,
 ) -> ExperienceGraph:
-    """CreateGexp (Algorithm 1, line 2): M trajectories of problems near the task's, by `plan`.
+    """CreateGexp (Algorithm 1, line 2): M = n_trajectories trajectories of problems near the
+    task's, by `plan`.
 
     Attempt j gets its own child generator; a failed attempt is replaced by the next j, up to
     M * attempts_per_trajectory attempts; NoExperienceError if none succeeds. Each trajectory is
     cut into cfg.waypoints interior waypoints (its start and goal are the task model's).
     """
     found: list[np.ndarray] = []
-    attempts = cfg.n_trajectories * cfg.attempts_per_trajectory
+    attempts = n_trajectories * cfg.attempts_per_trajectory
     for j in range(attempts):
-        if len(found) == cfg.n_trajectories:
+        if len(found) == n_trajectories:
             break
         trajectory = plan(j, np.random.default_rng(rng.integers(2**63)))
         if trajectory is not None:

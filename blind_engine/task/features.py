@@ -1,10 +1,10 @@
 """Edge features phi(s, a) of the task model and the linear reward R(s, a) = w . phi(s, a) (V-B).
 
 An edge is judged by the end-effector's straight path between its two nodes, sampled at a few
-points. Two sets: the paper's (end-effector position, plus for Box the share of the segment in
-unobserved space) and a richer one (the paper's position, radial-basis functions over
-end-effector positions, the unknown share along and around the segment) that can mark a region
-bad without condemning a whole half-space, so it needs fewer critiques.
+points. Two sets: the paper's (end-effector position, plus, where the task's map has unknown
+space, the share of the segment in it) and a richer one (the paper's position, radial-basis
+functions over end-effector positions, the unknown share along and around the segment) that can
+mark a region bad without condemning a whole half-space, so it needs fewer critiques.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from blind_engine.map.occupancy import UNKNOWN, OccupancyGrid
 SEGMENT_SAMPLES: int = 5
 
 #: radius of the neighbourhood whose unknown share the rich set measures, metres (about the
-#: forearm's length, REFERENCE.md: arm links are ~0.17-0.19 m long)
+#: forearm's length: the fetch_ros arm links are 0.12-0.22 m apart)
 NEIGHBOURHOOD_RADIUS: float = 0.15
 
 
@@ -60,7 +60,7 @@ def linear_reward(weights: np.ndarray, features: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class PaperFeatures:
     """The paper's set: end-effector position scaled to [0, 1] over the task model's nodes,
-    plus (Box) the share of the segment in unobserved space."""
+    plus (where the map has unknown space) the share of the segment in unobserved space."""
 
     #: lower corner of the box the positions are scaled over, metres, shape (3,)
     lower: np.ndarray
@@ -134,13 +134,22 @@ def farthest_points(points: np.ndarray, n: int) -> np.ndarray:
     return points[chosen]
 
 
-def _paper(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> PaperFeatures:
+def _scaled_position(points: np.ndarray, grid: OccupancyGrid | None) -> PaperFeatures:
+    """The paper's set over the box of the nodes' positions (and the unknown share with a map)."""
     lower, upper = points.min(axis=0), points.max(axis=0)
     upper = np.maximum(upper, lower + 1e-3)
-    return PaperFeatures(lower=lower, upper=upper, grid=grid if task == "box" else None)
+    return PaperFeatures(lower=lower, upper=upper, grid=grid)
 
 
-def _rbf(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> FeatureMap:
+def _paper(
+    grid: OccupancyGrid, points: np.ndarray, n_centres: int, unknown_space: bool
+) -> FeatureMap:
+    return _scaled_position(points, grid if unknown_space else None)
+
+
+def _rbf(
+    grid: OccupancyGrid, points: np.ndarray, n_centres: int, unknown_space: bool
+) -> FeatureMap:
     centres = farthest_points(points, n_centres)
     if len(centres) > 1:
         d = np.sqrt(((centres[:, None] - centres[None]) ** 2).sum(axis=-1))
@@ -148,11 +157,11 @@ def _rbf(task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int) -> 
         width = float(np.median(d.min(axis=1)))
     else:
         width = 0.1
-    position = _paper("", grid, points, n_centres)
+    position = _scaled_position(points, None)
     return RbfFeatures(position=position, centres=centres, width=max(width, 0.02), grid=grid)
 
 
-FEATURE_SETS: dict[str, Callable[[str, OccupancyGrid, np.ndarray, int], FeatureMap]] = {
+FEATURE_SETS: dict[str, Callable[[OccupancyGrid, np.ndarray, int, bool], FeatureMap]] = {
     "paper": _paper,
     "rbf": _rbf,
 }
@@ -162,12 +171,18 @@ DEFAULT_FEATURES: str = "rbf"
 
 
 def make_features(
-    name: str, task: str, grid: OccupancyGrid, points: np.ndarray, n_centres: int = 12
+    name: str,
+    grid: OccupancyGrid,
+    points: np.ndarray,
+    n_centres: int = 12,
+    unknown_space: bool = True,
 ) -> FeatureMap:
-    """Feature set `name` fitted to a task model whose nodes have end-effector positions points."""
+    """Feature set `name` fitted to a task model whose nodes have end-effector positions points;
+    `unknown_space` says whether the paper's set holds the unknown share (the rbf set always
+    does)."""
     if name not in FEATURE_SETS:
         raise ValueError(f"unknown feature set {name!r}; choose one of {sorted(FEATURE_SETS)}")
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
         raise ValueError(f"points must be a non-empty (n, 3) array, got {points.shape}")
-    return FEATURE_SETS[name](task, grid, points, n_centres)
+    return FEATURE_SETS[name](grid, points, n_centres, unknown_space)

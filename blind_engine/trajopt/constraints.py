@@ -13,17 +13,15 @@ kinematics call, one distance-field query, one self-collision query per evaluati
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from blind_engine.map.distance_field import DistanceField
-from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
-from blind_engine.robot.self_collision import SelfCollision, SelfContacts
-from blind_engine.robot.spec import RobotSpec
-from blind_engine.robot.spheres import SphereCfg
+from blind_engine.robot.geometry import RobotGeometry
+from blind_engine.robot.kinematics import KinematicsBatch
+from blind_engine.robot.self_collision import SelfContacts
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
 
@@ -50,46 +48,6 @@ class Evaluation:
     worst: float
 
 
-def robot_geometry(robot: RobotSpec, spheres: SphereCfg) -> tuple[SphereKinematics, SelfCollision]:
-    """Sphere kinematics and self-collision model of a robot, built once (~1-2 s) per distinct
-    robot description and covering: equal descriptions share them even as different objects."""
-    return _geometry_of(_fingerprint(robot), spheres, _Holder(robot))
-
-
-class _Holder:
-    """Carries a robot into the cache without taking part in its key."""
-
-    def __init__(self, robot: RobotSpec) -> None:
-        self.robot = robot
-
-    def __hash__(self) -> int:
-        return 0
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, _Holder)
-
-
-@functools.lru_cache(maxsize=8)
-def _geometry_of(
-    fingerprint: bytes, spheres: SphereCfg, holder: _Holder
-) -> tuple[SphereKinematics, SelfCollision]:
-    kinematics = SphereKinematics(holder.robot, spheres)
-    return kinematics, SelfCollision(kinematics)
-
-
-def _fingerprint(robot: RobotSpec) -> bytes:
-    """Bytes that differ between robot descriptions: joint placements, limits, primitives."""
-    parts = [np.concatenate([robot.lower, robot.upper])]
-    parts += [m.homogeneous.ravel() for m in robot.model.jointPlacements]
-    for geom in robot.collision_model.geometryObjects:
-        shape = geom.geometry
-        size = [getattr(shape, name, 0.0) for name in ("radius", "halfLength")]
-        size += list(np.ravel(getattr(shape, "halfSide", [])))
-        parts += [geom.placement.homogeneous.ravel(), np.array([geom.parentJoint, *size])]
-    names = "|".join([*robot.joint_names, *(f"{a}:{b}" for a, b in robot.self_collision_pairs)])
-    return np.concatenate(parts).round(9).tobytes() + names.encode()
-
-
 def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
     """The arrays of a batch record, in field order, without copying them."""
     return tuple(getattr(record, f.name) for f in dataclasses.fields(record))
@@ -98,9 +56,14 @@ def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
 class TrajectoryConstraints:
     """Collision, self-collision and step constraints of one robot, map and discretisation."""
 
-    def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg) -> None:
-        self.robot, self.field, self.cfg = robot, field, cfg
-        self.kinematics, self.self_collision = robot_geometry(robot, cfg.spheres)
+    def __init__(self, geometry: RobotGeometry, field: DistanceField, cfg: TrajOptCfg) -> None:
+        if geometry.spheres != cfg.spheres:
+            raise ValueError(
+                f"the robot's geometry was built for {geometry.spheres}, the settings ask for "
+                f"{cfg.spheres}"
+            )
+        self.robot, self.field, self.cfg = geometry.robot, field, cfg
+        self.kinematics, self.self_collision = geometry.kinematics, geometry.self_collision
         #: spheres that move with the group (the base's cannot avoid anything)
         self._moving = np.flatnonzero(self.kinematics.spheres.joint > 0)
         self._moving_links, self._moving_link_of = np.unique(

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from blind_engine.map.distance_field import DistanceField
+from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.ik import solve_ik
-from blind_engine.robot.spec import RobotSpec
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.poses import GuidanceCfg, PoseTarget, PoseTerm
 from blind_engine.trajopt.result import Profile, TrajOptResult
@@ -28,12 +28,12 @@ class GuidedTrajOpt(TrajOpt):
 
     def __init__(
         self,
-        robot: RobotSpec,
+        geometry: RobotGeometry,
         field: DistanceField,
         cfg: TrajOptCfg | None = None,
         guidance: GuidanceCfg | None = None,
     ) -> None:
-        super().__init__(robot, field, cfg)
+        super().__init__(geometry, field, cfg)
         self.guidance = guidance or GuidanceCfg()
 
     def solve(

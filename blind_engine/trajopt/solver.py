@@ -19,7 +19,7 @@ import numpy as np
 
 from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.frames import FrameKinematics
-from blind_engine.robot.spec import RobotSpec
+from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.constraints import Evaluation, TrajectoryConstraints
 from blind_engine.trajopt.qp import PenaltyRows, TrajectoryQP, smoothness
@@ -58,12 +58,14 @@ def random_initial_trajectory(
 class TrajOpt:
     """Plain TrajOpt on the observed map: formulation (1) without the pose terms (1d)."""
 
-    def __init__(self, robot: RobotSpec, field: DistanceField, cfg: TrajOptCfg | None = None):
-        self.robot, self.field = robot, field
+    def __init__(
+        self, geometry: RobotGeometry, field: DistanceField, cfg: TrajOptCfg | None = None
+    ) -> None:
+        self.robot, self.field = geometry.robot, field
         self.cfg = cfg or TrajOptCfg()
-        self.constraints = TrajectoryConstraints(robot, field, self.cfg)
-        self.kinematics = self.constraints.kinematics
-        self.frames = FrameKinematics(robot)
+        self.constraints = TrajectoryConstraints(geometry, field, self.cfg)
+        self.kinematics = geometry.kinematics
+        self.frames = FrameKinematics(geometry.robot)
         eps = self.cfg.qp_tolerance
         self._qp_settings = {
             "eps_abs": eps,

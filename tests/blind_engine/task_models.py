@@ -37,9 +37,12 @@ def toy_ee(qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * qs[:, :3] + np.array([0.8, 0.0, 0.8]), np.repeat(np.eye(3)[None], len(qs), 0)
 
 
-def make_graph(seed: int = 0, cfg: ExperienceCfg | None = None) -> ExperienceGraph:
-    cfg = cfg or ExperienceCfg(n_trajectories=5, waypoints=6)
-    return build_experience_graph(via_point_planner, toy_ee, cfg, np.random.default_rng(seed))
+def make_graph(
+    seed: int = 0, cfg: ExperienceCfg | None = None, n_trajectories: int = 5
+) -> ExperienceGraph:
+    cfg = cfg or ExperienceCfg(waypoints=6)
+    rng = np.random.default_rng(seed)
+    return build_experience_graph(via_point_planner, toy_ee, n_trajectories, cfg, rng)
 
 
 def free_grid() -> OccupancyGrid:
@@ -56,7 +59,7 @@ def make_model(graph: ExperienceGraph, start: np.ndarray, goal: np.ndarray) -> T
         goal,
         start_pose,
         goal_pose,
-        lambda p: make_features("rbf", "box", free_grid(), p),
+        lambda p: make_features("rbf", free_grid(), p),
         length_weight=0.05,
     )
 

@@ -79,7 +79,7 @@ def test_bad_likelihood_stays_finite_when_the_edge_dominates() -> None:
 
 def test_bad_critique_makes_the_critiqued_edge_less_rewarding() -> None:
     start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(n_trajectories=6, waypoints=6)), start, goal)
+    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
     k = model.features.shape[1]
     path = dp_path(model, model.reward(np.zeros(k)))
     edges = model.edge_ids(path)
@@ -100,7 +100,7 @@ def test_bad_critique_makes_the_critiqued_edge_less_rewarding() -> None:
 
 def test_policy_walk_is_reproducible_and_fast() -> None:
     start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(n_trajectories=10, waypoints=8)), start, goal)
+    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=8), n_trajectories=10), start, goal)
     path = dp_path(model, model.reward(np.zeros(model.features.shape[1])))
     edges = model.edge_ids(path)
     good = np.arange(len(edges)) % 2 == 0

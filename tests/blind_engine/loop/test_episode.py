@@ -47,7 +47,7 @@ class BoxCritic:
 
 
 def problem() -> TaskModel:
-    graph = make_graph(4, ExperienceCfg(n_trajectories=7, waypoints=6))
+    graph = make_graph(4, ExperienceCfg(waypoints=6), n_trajectories=7)
     return make_model(graph, np.full(8, -0.5), np.full(8, 0.5))
 
 

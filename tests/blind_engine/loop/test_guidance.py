@@ -15,7 +15,7 @@ from tests.blind_engine.task_models import dp_path, make_graph, make_model
 def test_bellman_ford_agrees_with_dp(seed: int) -> None:
     rng = np.random.default_rng(seed)
     model = make_model(
-        make_graph(seed, ExperienceCfg(n_trajectories=6, waypoints=7)),
+        make_graph(seed, ExperienceCfg(waypoints=7), n_trajectories=6),
         np.full(8, -0.5),
         np.full(8, 0.5),
     )

@@ -53,9 +53,9 @@ def test_failed_plans_are_retried_and_all_failures_raise() -> None:
         calls.append(j)
         return None if len(calls) % 2 else via_point_planner(j, rng)
 
-    cfg = ExperienceCfg(n_trajectories=3, waypoints=4)
+    cfg = ExperienceCfg(waypoints=4)
     rng = np.random.default_rng(1)
-    graph = build_experience_graph(flaky, toy_ee, cfg, rng)
+    graph = build_experience_graph(flaky, toy_ee, 3, cfg, rng)
     assert len(graph.trajectories) == 3 and len(graph.configs) == 12
     assert calls == list(range(6))
 
@@ -63,7 +63,7 @@ def test_failed_plans_are_retried_and_all_failures_raise() -> None:
         return None
 
     with pytest.raises(NoExperienceError, match="no trajectory"):
-        build_experience_graph(never, toy_ee, cfg, rng)
+        build_experience_graph(never, toy_ee, 3, cfg, rng)
 
 
 def test_trajectories_differ_and_first_solves_the_task_itself() -> None:

@@ -32,8 +32,8 @@ def test_segment_points_lie_on_the_segment() -> None:
 
 def test_paper_features_scale_position_and_measure_unknown_for_box_only() -> None:
     grid = half_unknown_grid()
-    box = make_features("paper", "box", grid, POINTS)
-    stove = make_features("paper", "stove", grid, POINTS)
+    box = make_features("paper", grid, POINTS)
+    stove = make_features("paper", grid, POINTS, unknown_space=False)
     assert box.names == ("x", "y", "z", "unknown") and stove.names == ("x", "y", "z")
     a = np.array([[0.1, 0.1, 0.1], [0.6, 0.5, 0.5], [0.2, 0.5, 0.5]])
     b = np.array([[0.1, 0.1, 0.1], [0.9, 0.5, 0.5], [0.8, 0.5, 0.5]])
@@ -45,14 +45,12 @@ def test_paper_features_scale_position_and_measure_unknown_for_box_only() -> Non
 
 def test_rbf_features_are_local_and_see_unknown_nearby() -> None:
     grid = half_unknown_grid()
-    rbf = make_features("rbf", "box", grid, POINTS, n_centres=4)
+    rbf = make_features("rbf", grid, POINTS, n_centres=4)
     assert rbf.names[:3] == ("x", "y", "z") and rbf.names[-2:] == ("unknown", "unknown_near")
     assert len(rbf.names) == 9
     here = np.array([[0.1, 0.1, 0.1]])
     phi = rbf(here, here)
-    np.testing.assert_allclose(
-        phi[0, :3], make_features("paper", "box", grid, POINTS)(here, here)[0, :3]
-    )
+    np.testing.assert_allclose(phi[0, :3], make_features("paper", grid, POINTS)(here, here)[0, :3])
     own = int(np.flatnonzero(np.all(rbf.centres == here, axis=1))[0])
     assert phi[0, 3:7].argmax() == own and phi[0, 3 + own] == pytest.approx(1.0)
     near_edge = np.array([[0.4, 0.5, 0.5]])
@@ -71,4 +69,4 @@ def test_farthest_points_spread_and_reward_is_linear() -> None:
 def test_unknown_set_name_is_rejected() -> None:
     assert set(FEATURE_SETS) == {"paper", "rbf"}
     with pytest.raises(ValueError, match="unknown feature set 'nope'"):
-        make_features("nope", "box", half_unknown_grid(), POINTS)
+        make_features("nope", half_unknown_grid(), POINTS)

@@ -35,7 +35,7 @@ def build(cfg: GridCfg | None = None):
         np.ones(8),
         pose([0.6, 0.6, 1.0]),
         pose([1.4, 0.6, 1.0]),
-        lambda p: make_features("rbf", "box", grid, p, 8),
+        lambda p: make_features("rbf", grid, p, 8),
         0.05,
         cfg or GridCfg(resolution=0.1, margin=0.7),
     ), field
@@ -68,7 +68,7 @@ def test_start_inside_an_obstacle_is_rejected() -> None:
             np.ones(8),
             pose([1.0, 0.5, 1.0]),
             pose([1.4, 0.6, 1.0]),
-            lambda p: make_features("rbf", "box", grid, p, 8),
+            lambda p: make_features("rbf", grid, p, 8),
             0.05,
             GridCfg(resolution=0.05, margin=0.3, clearance=0.1),
         )

@@ -10,13 +10,13 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.trajopt.guided import GuidedTrajOpt
 from blind_engine.trajopt.poses import PoseTarget
 from sim_scenes.ground_truth import GroundTruth
-from sim_scenes.robot import planning_spec
+from sim_scenes.robot import planning_geometry
 from tests.blind_engine import walls
 
 
 @pytest.fixture(scope="module")
 def planner() -> GuidedTrajOpt:
-    return GuidedTrajOpt(planning_spec(head=(0.0, 0.6)), DistanceField(walls.wall_grid()))
+    return GuidedTrajOpt(planning_geometry(head=(0.0, 0.6)), DistanceField(walls.wall_grid()))
 
 
 @pytest.fixture(scope="module")
