@@ -19,8 +19,9 @@ from typing import Any
 
 from clients.evaluation import Episode, EvalCfg, episode_seed, run_planned
 
-#: episode fields that must be equal, in the order a difference is looked for
-EPISODE_FIELDS: tuple[str, ...] = ("success", "status", "teaching_effort")
+#: episode fields that must be equal, in the order a difference is looked for (those a record
+#: lacks, e.g. `end` in records made before it existed, are skipped)
+EPISODE_FIELDS: tuple[str, ...] = ("success", "end", "status", "teaching_effort")
 #: per-iteration fields that must be equal (those a record lacks, e.g. over zenoh, are skipped)
 ITERATION_FIELDS: tuple[str, ...] = (
     "path",
@@ -103,7 +104,7 @@ def first_difference(
     relative to max(1, |value|). Discrete fields are compared first, so that a real change of
     outcome is named before the float noise it causes."""
     for name in EPISODE_FIELDS:
-        if recorded.get(name) != replayed.get(name):
+        if name in recorded and recorded[name] != replayed.get(name):
             return name, recorded.get(name), replayed.get(name)
     ours, theirs = recorded.get("iterations", []), replayed.get("iterations", [])
     if len(ours) != len(theirs):

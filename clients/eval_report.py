@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from blind_engine.loop.episode import teaching_effort
+
 #: the paper's Tables I and II (teaching effort, success rate, path length in rad), per task;
 #: see /work/shared/REFERENCE.md, "The paper's results"
 PAPER: dict[str, dict[str, tuple[float | None, float, float]]] = {
@@ -67,7 +69,8 @@ def episode_effort(record: Record) -> float | None:
     """Candidates shown until approval; a failure counts at the record's query budget."""
     if record["method"] in NO_CRITIC:
         return None
-    return float(record["teaching_effort"] if record["success"] else record["budget"])
+    shown = record["teaching_effort"] or 0
+    return float(teaching_effort(record["success"], shown, record["budget"]))
 
 
 def summarise(records: Sequence[Record]) -> dict[str, dict[str, dict[str, float | int | None]]]:

@@ -45,18 +45,8 @@ from clients.evaluation import (
     record_outcomes,
 )
 from clients.solve_cmd import SessionLog, solve_remote
-from services.messages import SolveRequest
+from services.messages import SERVICE_ENDS, SolveRequest
 from services.zenoh_config import ANY_LOOPBACK, Keys, RemoteError, ZenohCfg, alive, open_session
-
-#: result statuses of sessions that the services, not the method, ended (planner.py,
-#: remote_critic.py): logged as errors and retried on resume, like a crashed in-process episode
-SERVICE_FAILURES = (
-    "planning failed",
-    "session worker exited",
-    "planner stopped",
-    "critic timed out",
-    "world ",
-)
 
 
 @dataclass(frozen=True)
@@ -150,11 +140,6 @@ def running_services(out: Path) -> Iterator[tuple[Services, Any, Keys]]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def failure(result_status: str) -> bool:
-    """Whether a session's status says the services, not the method, ended it."""
-    return result_status.startswith(SERVICE_FAILURES)
-
-
 def episode_record(
     episode: Episode, cfg: EvalCfg, log: SessionLog, prepare_time: float
 ) -> dict[str, Any]:
@@ -246,7 +231,7 @@ def _run_world(
                     outcomes.put({"error": _error(episode, f"{type(err).__name__}: {err}")})
                     continue
                 assert log.result is not None
-                if failure(log.result.status):
+                if log.result.end in SERVICE_ENDS:
                     outcomes.put({"error": _error(episode, log.result.status)})
                 else:
                     first = prepare.pop() if prepare else 0.0

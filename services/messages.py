@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field, fields
+from enum import StrEnum
 from typing import Any, ClassVar, TypeVar, get_type_hints
 
 import msgpack
@@ -391,6 +392,38 @@ class CritiqueMsg(Message):
             )
 
 
+class SessionEnd(StrEnum):
+    """How a session ended: its episode's end (blind_engine.loop.episode.EpisodeEnd), or why the
+    services ended it before the method did."""
+
+    ACCEPTED = "accepted"
+    BUDGET_SPENT = "budget spent"
+    REJECTED = "rejected"
+    NO_EXPERIENCE = "no experience graph"
+    #: the method raised in the session worker
+    PLANNING_FAILED = "planning failed"
+    #: the session worker process died
+    WORKER_DIED = "worker died"
+    #: the planner was stopped while the session ran
+    PLANNER_STOPPED = "planner stopped"
+    #: no critique of a candidate came within the critic timeout
+    CRITIC_TIMEOUT = "critic timed out"
+    #: the world did not give its problem and map
+    WORLD_UNAVAILABLE = "world unavailable"
+
+
+#: ends caused by the services, not by the method: a session to run again
+SERVICE_ENDS: frozenset[SessionEnd] = frozenset(
+    {
+        SessionEnd.PLANNING_FAILED,
+        SessionEnd.WORKER_DIED,
+        SessionEnd.PLANNER_STOPPED,
+        SessionEnd.CRITIC_TIMEOUT,
+        SessionEnd.WORLD_UNAVAILABLE,
+    }
+)
+
+
 @dataclass(frozen=True, eq=False)
 class ResultMsg(Message):
     """How a session ended."""
@@ -399,6 +432,8 @@ class ResultMsg(Message):
     world: str = field(metadata=_IDENT)
     planner: str = field(metadata=_IDENT)
     method: str
+    #: one of SessionEnd's values
+    end: str
     status: str
     success: bool
     accepted: bool
@@ -412,11 +447,18 @@ class ResultMsg(Message):
     #: seconds from the request to the end
     wall_time: float
 
+    def validate(self) -> None:
+        if self.end not in SessionEnd.__members__.values():
+            raise MessageError(
+                f"end must be one of {[e.value for e in SessionEnd]}, got {self.end!r}"
+            )
+
     #: fields of `blind solve --json`
     SUMMARY: ClassVar[tuple[str, ...]] = (
         "session",
         "world",
         "method",
+        "end",
         "status",
         "success",
         "accepted",

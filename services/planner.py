@@ -27,6 +27,7 @@ from services.messages import (
     Observation,
     ProblemMsg,
     ResultMsg,
+    SessionEnd,
     SolveReply,
     SolveRequest,
     StatusMsg,
@@ -34,6 +35,7 @@ from services.messages import (
     encode,
 )
 from services.remote_critic import (
+    CriticTimeoutError,
     RemoteCritic,
     RemoteCriticCfg,
     SessionInfo,
@@ -61,6 +63,29 @@ log = logging.getLogger(__name__)
 
 #: session workers are spawned, not forked: a fork would copy the zenoh runtime's threads
 _SPAWN = multiprocessing.get_context("spawn")
+
+
+class WorkerDiedError(RuntimeError):
+    """A session's worker process exited without a result."""
+
+
+class PlanningFailedError(RuntimeError):
+    """The method raised in the session worker."""
+
+
+class WorldUnavailableError(RemoteError):
+    """The session's world gave no problem or map within the world timeout."""
+
+
+def _end_of(err: Exception) -> SessionEnd:
+    """The end code of a session that the services ended with err."""
+    ends = (
+        (CriticTimeoutError, SessionEnd.CRITIC_TIMEOUT),
+        (SessionStoppedError, SessionEnd.PLANNER_STOPPED),
+        (WorldUnavailableError, SessionEnd.WORLD_UNAVAILABLE),
+        (WorkerDiedError, SessionEnd.WORKER_DIED),
+    )
+    return next((end for kind, end in ends if isinstance(err, kind)), SessionEnd.PLANNING_FAILED)
 
 
 @dataclass(frozen=True)
@@ -229,6 +254,7 @@ class PlannerService:
             if not isinstance(err, (RemoteError, MessageError, ValueError, RuntimeError)):
                 log.exception("session %s failed", sid)
             fields = dict(
+                end=_end_of(err),
                 status=str(err) or type(err).__name__,
                 success=False,
                 accepted=False,
@@ -292,7 +318,7 @@ class PlannerService:
             while True:
                 if not here.poll(0.5):
                     if not worker.is_alive():
-                        raise RuntimeError(f"session worker exited with code {worker.exitcode}")
+                        raise WorkerDiedError(f"session worker exited with code {worker.exitcode}")
                     if self.stop.is_set():
                         raise SessionStoppedError("planner stopped while planning")
                     continue
@@ -300,7 +326,7 @@ class PlannerService:
                 if kind == "review":
                     here.send(run.critic.review(body))
                 elif kind == "error":
-                    raise RuntimeError(body)
+                    raise PlanningFailedError(body)
                 else:
                     return body
         finally:
@@ -318,7 +344,7 @@ class PlannerService:
                 return query(self.session, self.keys.world(world, what), cls, timeout=5.0)
             except RemoteError as err:
                 if self.stop.is_set() or time.monotonic() > deadline:
-                    raise RemoteError(f"world {world!r} did not answer: {err}") from err
+                    raise WorldUnavailableError(f"world {world!r} did not answer: {err}") from err
                 self.stop.wait(0.5)
 
     def shutdown(self, timeout: float = 10.0) -> None:
@@ -382,6 +408,7 @@ def session_worker(
             (
                 "result",
                 dict(
+                    end=SessionEnd(outcome.end.value),
                     status=outcome.status,
                     success=bool(outcome.success),
                     accepted=any(r.labels is None for r in outcome.records),

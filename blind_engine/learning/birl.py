@@ -12,9 +12,9 @@ from blind_engine.task.model import TaskModel
 
 @dataclass(frozen=True)
 class BirlCfg:
-    """PolicyWalk on a grid of weights; REFERENCE.md: [9]'s line used alpha 100, 10^4 steps of
-    0.05 on [-1, 1] with an exact oracle. Our chains are shorter: DP is exact and cheap, and
-    each BLIND iteration warm-starts from the previous MAP."""
+    """PolicyWalk on a grid of weights; the critique-learning work the paper builds on ([9])
+    used alpha 100 and 10^4 steps of 0.05 on [-1, 1] with an exact oracle. Our chains are
+    shorter: DP is exact and cheap, and each BLIND iteration warm-starts from the previous MAP."""
 
     #: rationality alpha of the critic in p_i ~ exp(alpha Q(s_i, a_i))
     alpha: float = 20.0
@@ -41,10 +41,10 @@ class BirlCfg:
 
 @dataclass(frozen=True, eq=False)
 class BirlResult:
-    """Posterior summary of one PolicyWalk run."""
+    """Posterior summary of one PolicyWalk run (a chain always yields one: no success flag)."""
 
-    success: bool
-    status: str
+    #: labelled edges that say something about the reward (their source has several actions)
+    informative: int
     #: posterior mean of the weights, shape (k,) (the reward used for guidance)
     mean: np.ndarray
     #: highest-posterior weights visited, shape (k,)
@@ -97,8 +97,7 @@ def policy_walk(
             samples.append(m * cfg.step)
     samples_arr = np.array(samples)
     return BirlResult(
-        success=True,
-        status=f"{len(samples_arr)} samples, {len(loglik.edges)} informative critiques",
+        informative=len(loglik.edges),
         mean=samples_arr.mean(axis=0),
         map=best_m * cfg.step,
         samples=samples_arr,

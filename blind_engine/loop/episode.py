@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -104,13 +105,36 @@ class IterationRecord:
     learning_time: float
 
 
+class EpisodeEnd(StrEnum):
+    """How an episode ended."""
+
+    #: the critic approved a candidate
+    ACCEPTED = "accepted"
+    #: the critic did not approve any of budget candidates
+    BUDGET_SPENT = "budget spent"
+    #: a one-shot method's only candidate was rejected (TRAJOPT)
+    REJECTED = "rejected"
+    #: no experience graph could be planned in the world: nothing to show the critic
+    NO_EXPERIENCE = "no experience graph"
+
+
+def teaching_effort(success: bool, shown: int, budget: int) -> int:
+    """Candidates shown until approval; a failure counts as the whole budget (the paper's rule,
+    Sec. VI-A: a problem "is considered a failure if it requires the human to critique more
+    than 20 trajectories")."""
+    return shown if success else budget
+
+
 @dataclass(frozen=True, eq=False)
 class EpisodeResult:
     """Outcome of one method on one problem with one critic."""
 
     success: bool
+    #: how it ended, as a code
+    end: EpisodeEnd
+    #: how it ended, in words
     status: str
-    #: candidates shown until approval; failures count as the budget; None for TRAJOPT
+    #: `teaching_effort(success, shown, budget)`; None for a method without a critic (TRAJOPT)
     teaching_effort: int | None
     #: the approved trajectory, (T+1, 8), or None
     trajectory: np.ndarray | None
@@ -207,15 +231,19 @@ class BlindEpisode:
             )
         )
         if labels is None:
-            self._finish(True, f"accepted at query {candidate.iteration}", motion.trajectory)
+            status = f"accepted at query {candidate.iteration}"
+            self._finish(EpisodeEnd.ACCEPTED, status, motion.trajectory)
         elif candidate.iteration >= self.cfg.budget:
-            self._finish(False, f"not accepted within the budget of {self.cfg.budget}", None)
+            status = f"not accepted within the budget of {self.cfg.budget}"
+            self._finish(EpisodeEnd.BUDGET_SPENT, status, None)
 
-    def _finish(self, success: bool, status: str, trajectory: np.ndarray | None) -> None:
+    def _finish(self, end: EpisodeEnd, status: str, trajectory: np.ndarray | None) -> None:
+        success = end is EpisodeEnd.ACCEPTED
         self._outcome = EpisodeResult(
             success=success,
+            end=end,
             status=status,
-            teaching_effort=len(self.records) if success else self.cfg.budget,
+            teaching_effort=teaching_effort(success, len(self.records), self.cfg.budget),
             trajectory=trajectory,
             path_length=None if trajectory is None else path_length(trajectory),
             records=tuple(self.records),

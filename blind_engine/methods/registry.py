@@ -20,7 +20,14 @@ import numpy as np
 
 from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner, RewardLearner
 from blind_engine.loop.critique import Accept, Candidate, Critic
-from blind_engine.loop.episode import BlindEpisode, EpisodeResult, IterationRecord, path_length
+from blind_engine.loop.episode import (
+    BlindEpisode,
+    EpisodeEnd,
+    EpisodeResult,
+    IterationRecord,
+    path_length,
+    teaching_effort,
+)
 from blind_engine.methods.cartesian import CartesianPlanner
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
@@ -75,8 +82,9 @@ def no_experience_result(name: str, cfg: MethodCfg, reason: str) -> EpisodeResul
     the critic, a failure counted at the budget."""
     return EpisodeResult(
         success=False,
-        status=f"no experience graph: {reason}",
-        teaching_effort=cfg.blind.budget,
+        end=EpisodeEnd.NO_EXPERIENCE,
+        status=f"{EpisodeEnd.NO_EXPERIENCE}: {reason}",
+        teaching_effort=teaching_effort(False, 0, cfg.blind.budget),
         trajectory=None,
         path_length=None,
         records=(),
@@ -186,6 +194,7 @@ class TrajOptMethod:
         )
         return EpisodeResult(
             success=accepted,
+            end=EpisodeEnd.ACCEPTED if accepted else EpisodeEnd.REJECTED,
             status="accepted" if accepted else "rejected by the critic",
             teaching_effort=None,
             trajectory=result.trajectory if accepted else None,

@@ -24,6 +24,7 @@ from blind_engine.robot.kinematics import KinematicsBatch
 from blind_engine.robot.self_collision import SelfContacts
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
+from blind_engine.trajopt.result import Stopwatch
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +70,6 @@ class TrajectoryConstraints:
         self._moving_links, self._moving_link_of = np.unique(
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
-        #: seconds spent in kinematics and in distance queries, reset by the optimiser
-        self.times = {"fk": 0.0, "distance": 0.0}
 
     def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Segment and interpolation weight (M,) of the checked configurations, in order along the
@@ -159,8 +158,10 @@ class TrajectoryConstraints:
         from the torso, which a flat allowance of self_distance let the motion cut into)."""
         return self._relaxed(self.cfg.self_distance, self._self_end[:, key], from_start)
 
-    def evaluate(self, traj: np.ndarray) -> Evaluation:
-        """Distances, required distances and violations at a trajectory (T+1, dof)."""
+    def evaluate(self, traj: np.ndarray, watch: Stopwatch | None = None) -> Evaluation:
+        """Distances, required distances and violations at a trajectory (T+1, dof); the time it
+        takes is added to `watch`."""
+        watch = watch or Stopwatch()
         c = self.cfg
         t0 = time.perf_counter()
         waypoints = self.kinematics.evaluate(traj)
@@ -181,8 +182,8 @@ class TrajectoryConstraints:
         contacts = self.self_collision.contacts(batch, c.self_distance + c.margin)
         self_req = self._self_required(contacts.key, from_start[contacts.config])
         t2 = time.perf_counter()
-        self.times["fk"] += t1 - t0
-        self.times["distance"] += t2 - t1
+        watch.fk += t1 - t0
+        watch.distance += t2 - t1
         # l1 over (segment, link) groups of the largest violation in each: one slack per group
         groups = len(self._moving_links) + 1
         per_group = np.zeros((c.n_steps, groups))
@@ -212,7 +213,9 @@ class TrajectoryConstraints:
             worst,
         )
 
-    def rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> list[PenaltyRows]:
+    def rows(
+        self, traj: np.ndarray, ev: Evaluation, mu: float, watch: Stopwatch
+    ) -> list[PenaltyRows]:
         """Collision, self-collision and step rows linearised at a trajectory."""
         kin = self.kinematics
         configs = self.configs(traj, ev.seg, ev.alpha)
@@ -226,7 +229,7 @@ class TrajectoryConstraints:
         keep = self._closest_self_rows(ev, inner)
         sc = SelfContacts(*(a[keep] for a in _fields(ev.contacts)))
         self_rows = self.self_collision.rows(ev.batch, sc)
-        self.times["fk"] += time.perf_counter() - t0
+        watch.fk += time.perf_counter() - t0
         groups = len(self._moving_links) + 1
         rows = self._distance_rows(
             np.concatenate([m, sc.config]),

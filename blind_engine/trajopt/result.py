@@ -3,8 +3,32 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
+
+
+class Stop(StrEnum):
+    """Why the optimiser stopped; `TrajOptResult.success` says whether the constraints hold."""
+
+    #: a linearisation no longer improved the merit (or the pose terms stopped improving)
+    CONVERGED = "converged"
+    #: max_iterations linearisations were spent
+    ITERATION_LIMIT = "iteration limit"
+    #: the penalty reached penalty_max with constraints still violated
+    PENALTY_LIMIT = "penalty limit"
+    #: PIQP could not solve a subproblem and its answer did not improve the model
+    QP_FAILED = "QP failed"
+
+
+@dataclass
+class Stopwatch:
+    """Seconds spent per part of one solve, added to while it runs."""
+
+    #: kinematics: sphere centres and Jacobian rows
+    fk: float = 0.0
+    #: distance-field and sphere-pair distance queries
+    distance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -29,7 +53,9 @@ class TrajOptResult:
     trajectory: np.ndarray
     #: constraints hold within constraint_tol (pose targets may still be unmet)
     success: bool
-    #: why the optimisation stopped
+    #: why the optimisation stopped, as a code
+    stop: Stop
+    #: why the optimisation stopped, in words (the code, the constraints' verdict, dropped targets)
     status: str
     #: SQP iterations (linearisations)
     iterations: int

@@ -23,7 +23,7 @@ from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.constraints import Evaluation, TrajectoryConstraints
 from blind_engine.trajopt.qp import PenaltyRows, TrajectoryQP, smoothness
-from blind_engine.trajopt.result import Profile, TrajOptResult
+from blind_engine.trajopt.result import Profile, Stop, Stopwatch, TrajOptResult
 
 
 class Term(Protocol):
@@ -81,10 +81,10 @@ class TrajOpt:
         return self._optimise(start, goal, init, ())
 
     def _measure(
-        self, traj: np.ndarray, terms: Sequence[Term], mu: float
+        self, traj: np.ndarray, terms: Sequence[Term], mu: float, watch: Stopwatch
     ) -> tuple[Evaluation, float]:
         """Constraint values at a trajectory and its merit: cost plus weighted violations."""
-        ev = self.constraints.evaluate(traj)
+        ev = self.constraints.evaluate(traj, watch)
         extra = sum(term.penalty(traj, mu) for term in terms)
         return ev, smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
 
@@ -94,7 +94,7 @@ class TrajOpt:
         c, robot = self.cfg, self.robot
         t_begin = time.perf_counter()
         constraints = self.constraints
-        constraints.times = {"fk": 0.0, "distance": 0.0}
+        watch = Stopwatch()
         qp_time = 0.0
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
         constraints.prepare(start, goal)
@@ -109,15 +109,15 @@ class TrajOpt:
             traj = np.clip(traj, robot.lower, robot.upper)
             traj[0], traj[-1] = start, goal
         mu, trust = c.penalty_init, c.trust_init
-        ev, merit = self._measure(traj, terms, mu)
+        ev, merit = self._measure(traj, terms, mu, watch)
         iterations = qp_solves = 0
         last_error = np.inf
-        status = ""
+        status, stop = "", Stop.CONVERGED
         while not status:
             converged = False
             while not converged and iterations < c.max_iterations:
                 iterations += 1
-                groups = constraints.rows(traj, ev, mu) + [t.rows(traj, mu) for t in terms]
+                groups = constraints.rows(traj, ev, mu, watch) + [t.rows(traj, mu) for t in terms]
                 t1 = time.perf_counter()
                 qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
                 qp_time += time.perf_counter() - t1
@@ -130,12 +130,13 @@ class TrajOpt:
                     qp_solves += 1
                     model_gain = merit - sol.model_merit
                     if sol.status != "PIQP_SOLVED" and model_gain <= 0:
-                        converged, status = True, f"QP failed ({sol.status})"
+                        converged, stop = True, Stop.QP_FAILED
+                        status = f"{stop} ({sol.status})"
                         break
                     if model_gain < c.min_improvement:
                         converged = True
                         break
-                    new_ev, new_merit = self._measure(sol.trajectory, terms, mu)
+                    new_ev, new_merit = self._measure(sol.trajectory, terms, mu, watch)
                     if merit - new_merit > c.improve_ratio * model_gain:
                         traj, ev, merit = sol.trajectory, new_ev, new_merit
                         trust = min(trust * c.trust_expand, c.trust_max)
@@ -155,24 +156,30 @@ class TrajOpt:
             error = sum(term.penalty(traj, 1.0) for term in terms)
             stalled = hold and error > (1 - c.min_term_progress) * last_error
             last_error = error
+            if hold and met and converged:
+                stop, status = Stop.CONVERGED, str(Stop.CONVERGED)
+                break
             if hold and met:
-                status = "converged" if converged else "iteration limit, constraints hold"
+                stop = Stop.ITERATION_LIMIT
             elif stalled:
-                status = f"converged, {verdict}"
+                stop = Stop.CONVERGED
             elif iterations >= c.max_iterations:
-                status = f"iteration limit, {verdict}"
+                stop = Stop.ITERATION_LIMIT
             elif mu * c.penalty_factor > c.penalty_max:
-                status = f"penalty limit, {verdict}"
+                stop = Stop.PENALTY_LIMIT
             else:
                 mu *= c.penalty_factor
                 trust = max(trust, c.trust_init)
-                ev, merit = self._measure(traj, terms, mu)
+                ev, merit = self._measure(traj, terms, mu, watch)
+                continue
+            status = f"{stop}, {verdict}"
         elapsed = time.perf_counter() - t_begin
-        fk, distance = constraints.times["fk"], constraints.times["distance"]
+        fk, distance = watch.fk, watch.distance
         profile = Profile(fk, distance, qp_time, max(elapsed - fk - distance - qp_time, 0.0))
         result = TrajOptResult(
             trajectory=traj,
             success=ev.worst <= c.constraint_tol,
+            stop=stop,
             status=status,
             iterations=iterations,
             solve_time=elapsed,

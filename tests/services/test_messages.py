@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import msgpack
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from services.messages import (
     MessageError,
     Observation,
     ResultMsg,
+    SessionEnd,
     Shape,
     SolveRequest,
     StatusMsg,
@@ -59,12 +62,16 @@ def test_candidate_round_trip_keeps_arrays_exactly() -> None:
 
 def test_nested_messages_round_trip() -> None:
     result = ResultMsg(
-        session="s", world="w", planner="p", method="blind", status="accepted", success=True,
+        session="s", world="w", planner="p", method="blind", end="accepted",
+        status="accepted at query 3", success=True,
         accepted=True, teaching_effort=3, path_length=4.5, iterations=3,
         trajectory=np.zeros((0, 8)), wall_time=1.5,
     )  # fmt: skip
     got = decode(StatusMsg, encode(StatusMsg("s", "finished", 3, result)))
     assert got.result is not None and got.result.summary()["teaching_effort"] == 3
+    assert got.result.end == SessionEnd.ACCEPTED
+    with pytest.raises(MessageError, match="end must be one of"):
+        dataclasses.replace(result, end="exploded")
     box = Shape("wall", "box", [0.1, 0.2, 0.3], np.eye(4), False, [1.0, 0.0, 0.0])
     can = Shape("can", "cylinder", [0.03, 0.14], np.eye(4), True, [0.0, 1.0, 0.0])
     truth = decode(Truth, encode(Truth("w", "box", 0, (box, can), ())))

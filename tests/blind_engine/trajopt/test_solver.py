@@ -14,6 +14,7 @@ from blind_engine.map.occupancy import FREE, OccupancyGrid
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.spec import RobotSpec
 from blind_engine.trajopt.config import TrajOptCfg
+from blind_engine.trajopt.result import Stop
 from blind_engine.trajopt.solver import TrajOpt, random_initial_trajectory
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
@@ -50,7 +51,7 @@ def geometry() -> RobotGeometry:
 def test_free_space_gives_the_optimal_straight_line(geometry: RobotGeometry) -> None:
     free = OccupancyGrid(np.zeros(3), 0.05, np.full((10, 10, 10), FREE, dtype=np.uint8))
     result = TrajOpt(geometry, DistanceField(free)).solve(walls.START, walls.GOAL)
-    assert result.success and result.status == "converged"
+    assert result.success and result.stop == Stop.CONVERGED
     n = result.trajectory.shape[0] - 1
     straight = np.linspace(walls.START, walls.GOAL, n + 1)
     np.testing.assert_allclose(result.trajectory, straight, atol=1e-6)
