@@ -14,7 +14,7 @@ import numpy as np
 
 #: methods of `blind bench trajopt`, in the order they are printed
 METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
-#: guidance targets taken from a collision-free trajectory (5-10 in the issue)
+#: guidance targets taken from a collision-free trajectory
 N_TARGETS: int = 7
 #: initialisations tried by TrajOpt on the full world before a variation counts as infeasible:
 #: the straight line, then random via-points as TRAJOPT's (Stove: 14 of 20 variations solved)

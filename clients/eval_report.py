@@ -18,8 +18,7 @@ import numpy as np
 
 from blind_engine.loop.episode import teaching_effort
 
-#: the paper's Tables I and II (teaching effort, success rate, path length in rad), per task;
-#: see /work/shared/REFERENCE.md, "The paper's results"
+#: the paper's Tables I and II (teaching effort, success rate, path length in rad), per task
 PAPER: dict[str, dict[str, tuple[float | None, float, float]]] = {
     "box": {
         "blind": (2.57, 0.90, 18.17),

@@ -1,7 +1,7 @@
 """`blind router`: a Python zenoh process in router mode, for processes on several machines.
 
 No `zenohd` is packaged here; a session in `mode: router` routes pub/sub, queries and
-liveliness between clients (measured: ~0.6 ms get round trip, REFERENCE.md).
+liveliness between clients (measured: ~0.6 ms get round trip).
 """
 
 from __future__ import annotations

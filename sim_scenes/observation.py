@@ -15,7 +15,7 @@ import octomap
 
 from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
-#: default OctoMap voxel size, metres (MotionBenchMaker's box scene uses 0.025; REFERENCE.md)
+#: default OctoMap voxel size, metres (MotionBenchMaker's box scene uses 0.025)
 RESOLUTION = 0.025
 #: default grid bounds ((x, y, z) min, (x, y, z) max), metres: what Fetch's arm can reach from
 #: its fixed base (torso up to 0.386 m, arm ~1.1 m from the shoulder), plus the Stove's variations

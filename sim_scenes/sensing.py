@@ -24,7 +24,7 @@ from sim_scenes.scene_spec import Scene
 @dataclass(frozen=True)
 class CameraCfg:
     """Pinhole depth camera. Default 160x120 at focal 137.5 px: MotionBenchMaker's 640x480 at
-    550 px (REFERENCE.md) scaled by 1/4, the same 60 x 47 degree field of view, 16x fewer rays."""
+    550 px scaled by 1/4, the same 60 x 47 degree field of view, 16x fewer rays."""
 
     #: image width, pixels
     width: int = 160

@@ -59,11 +59,6 @@ class DistanceField:
         else:
             self.padding = max(pad - 1, 0) * res
 
-    @property
-    def upper_centre(self) -> np.ndarray:
-        """Centre of the last voxel of the padded grid, metres, shape (3,)."""
-        return self.first_centre + (np.array(self.shape) - 1) * self.resolution
-
     def query(self, points: np.ndarray, near: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and its gradient (..., 3) at points (..., 3).
 

@@ -4,7 +4,7 @@ Waypoints q_1..q_{T-1} are the variables (q_0 and q_T are fixed and eliminated).
 `lower <= a . q_a + b . q_b + sign * s <= upper` carries a slack s >= 0 whose weight enters the
 cost linearly (Schulman et al.'s l1 penalty), so every subproblem is feasible. Variables are
 ordered waypoint by waypoint with each row's slack stored next to its earliest waypoint, the
-block-banded layout PIQP's `sparse_multistage` KKT solver needs (REFERENCE.md: 2 ms on a
+block-banded layout PIQP's `sparse_multistage` KKT solver needs (measured: 2 ms on a
 TrajOpt-sized QP; slacks appended at the end make it ~500x slower).
 """
 

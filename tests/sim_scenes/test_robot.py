@@ -1,4 +1,4 @@
-"""Our Fetch model against the published fetch_ros numbers (REFERENCE.md)."""
+"""Our Fetch model against the published fetch_ros numbers."""
 
 import xml.etree.ElementTree as ET
 
@@ -27,7 +27,7 @@ def _frame_position(model: pin.Model, q: np.ndarray, frame: str) -> np.ndarray:
 def test_zero_configuration_matches_published_frames():
     fetch = load_fetch()
     q = pin.neutral(fetch.model)
-    # REFERENCE.md: gripper_link near (1.128, 0, 0.786), head_camera_link near (0.164, 0, 1.061)
+    # fetch_ros URDF, zero joints: gripper_link near (1.128, 0, 0.786), camera (0.164, 0, 1.061)
     np.testing.assert_allclose(
         _frame_position(fetch.model, q, EE_FRAME), [1.1281, 0, 0.78601], atol=1e-4
     )
