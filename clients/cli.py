@@ -17,12 +17,12 @@ COMMAND_MODULES: tuple[str, ...] = (
     "clients.scene_cmd",
     "clients.bench_cmd",
     "clients.eval_cmd",
-    "services.world",
-    "services.planner",
-    "services.router",
+    "clients.world_cmd",
+    "clients.planner_cmd",
+    "clients.router_cmd",
     "clients.critic_cmd",
     "clients.solve_cmd",
-    "clients.demo",
+    "clients.demo_cmd",
 )
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import os
 import queue
 import signal
-import subprocess
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -34,7 +33,6 @@ from typing import Any
 
 from tqdm import tqdm
 
-from clients.demo import free_port, spawn, stop
 from clients.evaluation import (
     RECORDS_FILE,
     Episode,
@@ -44,7 +42,8 @@ from clients.evaluation import (
     plan_episodes,
     record_outcomes,
 )
-from clients.solve_cmd import SessionLog, solve_remote
+from clients.processes import ProcessGroup, free_port
+from clients.session_client import FollowCfg, SessionLog, solve_remote
 from services.messages import SERVICE_ENDS, SolveRequest
 from services.zenoh_config import ANY_LOOPBACK, Keys, RemoteError, ZenohCfg, alive, open_session
 
@@ -68,59 +67,26 @@ class ZenohEvalCfg:
             )
 
 
-class ServiceDiedError(RuntimeError):
-    """A service process the evaluation started exited while it was needed."""
-
-
-class Services:
-    """The child processes of one evaluation, their logs, and the peer they connect to."""
-
-    def __init__(self, logs: Path, hub: str, prefix: str) -> None:
-        self.logs = logs
-        self.hub = hub
-        self.prefix = prefix
-        self.children: dict[str, subprocess.Popen] = {}
-
-    def start(self, name: str, argv: list[str]) -> None:
-        """Start `blind ARGV... --prefix P --listen ANY --connect HUB`, logging to logs/NAME.log."""
-        common = ["--prefix", self.prefix, "--listen", ANY_LOOPBACK, "--connect", self.hub]
-        with open(self.logs / f"{name}.log", "ab") as log:
-            self.children[name] = spawn([*argv, *common], log)
-
-    def check(self) -> None:
-        """ServiceDiedError naming the children that exited, with their last log line."""
-        dead = {n: c.returncode for n, c in self.children.items() if c.poll() is not None}
-        if dead:
-            words = {n: _last_line(self.logs / f"{n}.log") for n in dead}
-            raise ServiceDiedError(f"services exited early: codes {dead}, last words {words}")
-
-    def stop(self, names: Sequence[str]) -> None:
-        """SIGTERM (then SIGKILL) the named children and forget them."""
-        stop([self.children.pop(n) for n in names if n in self.children])
-
-    def wait_alive(self, session: Any, keys: Keys, role: str, ident: str, timeout: float) -> None:
-        """Wait for the liveliness token of role/ident while watching the children."""
-        deadline = time.monotonic() + timeout
-        while True:
-            self.check()
-            try:
-                alive(session, keys, role, ident, 0.5)
-                return
-            except RemoteError:
-                if time.monotonic() > deadline:
-                    raise RemoteError(
-                        f"{role} {ident} not alive after {timeout} s; see {self.logs}"
-                    ) from None
-
-
-def _last_line(path: Path) -> str:
-    lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
-    return lines[-1] if lines else ""
+def wait_alive(
+    services: ProcessGroup, session: Any, keys: Keys, role: str, ident: str, timeout: float
+) -> None:
+    """Wait for the liveliness token of role/ident while watching the children."""
+    deadline = time.monotonic() + timeout
+    while True:
+        services.check()
+        try:
+            alive(session, keys, role, ident, 0.5)
+            return
+        except RemoteError:
+            if time.monotonic() > deadline:
+                raise RemoteError(
+                    f"{role} {ident} not alive after {timeout} s; see {services.folder}"
+                ) from None
 
 
 @contextmanager
-def running_services(out: Path) -> Iterator[tuple[Services, Any, Keys]]:
-    """A zenoh peer listening on a free loopback port and the Services connecting to it.
+def running_services(out: Path) -> Iterator[tuple[ProcessGroup, Any, Keys]]:
+    """A zenoh peer listening on a free loopback port and the services connecting to it.
 
     Every child is stopped on leaving, also on Ctrl-C or SIGTERM (turned into KeyboardInterrupt).
     """
@@ -128,14 +94,14 @@ def running_services(out: Path) -> Iterator[tuple[Services, Any, Keys]]:
     logs.mkdir(parents=True, exist_ok=True)
     hub = f"tcp/127.0.0.1:{free_port()}"
     prefix = f"blind-eval-{os.getpid()}"
-    services = Services(logs, hub, prefix)
+    services = ProcessGroup(logs, ("--prefix", prefix, "--listen", ANY_LOOPBACK, "--connect", hub))
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         with open_session(ZenohCfg(listen=(hub,), connect=(), prefix=prefix)) as session:
             try:
                 yield services, session, Keys(prefix)
             finally:
-                services.stop(list(services.children))
+                services.stop_all()
     finally:
         signal.signal(signal.SIGTERM, previous)
 
@@ -191,7 +157,7 @@ def _run_world(
     episodes: Sequence[Episode],
     cfg: EvalCfg,
     zcfg: ZenohEvalCfg,
-    services: Services,
+    services: ProcessGroup,
     session: Any,
     keys: Keys,
 ) -> Iterator[dict[str, Any]]:
@@ -208,13 +174,14 @@ def _run_world(
         ],
     )
     try:
-        services.wait_alive(session, keys, "world", wid, zcfg.startup_timeout)
-        services.wait_alive(session, keys, "critic", oracle, zcfg.startup_timeout)
+        wait_alive(services, session, keys, "world", wid, zcfg.startup_timeout)
+        wait_alive(services, session, keys, "critic", oracle, zcfg.startup_timeout)
         prepare = [time.perf_counter() - started]
         todo: queue.Queue[Episode] = queue.Queue()
         for episode in episodes:
             todo.put(episode)
         outcomes: queue.Queue[dict[str, Any]] = queue.Queue()
+        timing = FollowCfg(session_timeout=zcfg.session_timeout)
 
         def serve(planner: str) -> None:
             while True:
@@ -226,7 +193,7 @@ def _run_world(
                     wid, oracle, episode.method, cfg.budget, episode.seed, cfg.features
                 )
                 try:
-                    log = solve_remote(session, keys, request, planner, zcfg.session_timeout)
+                    log = solve_remote(session, keys, request, planner, timing)
                 except Exception as err:  # reported as the episode's error; the rest go on
                     outcomes.put({"error": _error(episode, f"{type(err).__name__}: {err}")})
                     continue
@@ -284,7 +251,7 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
             for i in range(zcfg.planners):
                 services.start(f"planner{i}", ["planner", "--id", f"planner{i}"])
             for i in range(zcfg.planners):
-                services.wait_alive(session, keys, "planner", f"planner{i}", zcfg.startup_timeout)
+                wait_alive(services, session, keys, "planner", f"planner{i}", zcfg.startup_timeout)
             for world, episodes in worlds.items():
                 bar.set_description(f"{world[0]} v{world[1]}")
                 outcomes = _run_world(world, episodes, cfg, zcfg, services, session, keys)

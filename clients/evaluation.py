@@ -38,7 +38,7 @@ from blind_engine.methods.registry import (
 from blind_engine.methods.world import World
 from blind_engine.task.experience import ExperienceGraph, NoExperienceError, task_model
 from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS, make_features
-from clients.oracle import OracleCritic
+from clients.oracle import GOAL_TOLERANCE, OracleCritic
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
 from sim_scenes.scene import Scene, make_scene
@@ -87,10 +87,10 @@ class EvalCfg:
     features: str = DEFAULT_FEATURES
     #: base seed of every episode and world seed
     seed: int = 0
-    #: query budget N_q: a failure when more candidates would be needed (paper Sec. VI-A: 20)
-    budget: int = 20
+    #: query budget N_q: a failure when more candidates would be needed
+    budget: int = BlindCfg.budget
     #: joint tolerance of the oracle's goal check, rad or m
-    goal_tolerance: float = 1e-3
+    goal_tolerance: float = GOAL_TOLERANCE
     #: draw a progress bar with an ETA on stderr
     progress: bool = True
 

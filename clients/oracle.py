@@ -16,6 +16,10 @@ if TYPE_CHECKING:
     from sim_scenes.ground_truth import Contact, GroundTruth
 
 
+#: joint tolerance of the goal check, rad or m: the planners end exactly at the goal
+GOAL_TOLERANCE: float = 1e-3
+
+
 class OracleCritic:
     """Labels a segment bad if any configuration along it touches a solid, a hazard or itself.
 
@@ -24,7 +28,9 @@ class OracleCritic:
     no segment is bad and its last waypoint is the goal configuration.
     """
 
-    def __init__(self, truth: GroundTruth, goal: np.ndarray, goal_tolerance: float = 1e-3) -> None:
+    def __init__(
+        self, truth: GroundTruth, goal: np.ndarray, goal_tolerance: float = GOAL_TOLERANCE
+    ) -> None:
         """Check against `truth`; the last waypoint must match `goal` (dof,) to `goal_tolerance`
         (rad or m, per joint)."""
         goal = np.asarray(goal, dtype=float)

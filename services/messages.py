@@ -320,16 +320,17 @@ class SolveRequest(Message):
 
     world: str = field(metadata=_IDENT)
     critic: str = field(metadata=_IDENT)
-    method: str
-    #: N_q, the most candidates shown
-    budget: int
-    seed: int
+    #: a name of blind_engine.methods.registry.METHOD_NAMES
+    method: str = "blind"
+    #: N_q, the most candidates shown; 0 for the method's default
+    budget: int = 0
+    seed: int = 0
     #: feature set name; empty for the method's default
-    features: str
+    features: str = ""
 
     def validate(self) -> None:
-        if self.budget < 1 or self.seed < 0:
-            raise MessageError(f"budget must be >= 1 and seed >= 0, got {self.budget}, {self.seed}")
+        if self.budget < 0 or self.seed < 0:
+            raise MessageError(f"budget and seed must be >= 0, got {self.budget}, {self.seed}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,4 +1,4 @@
-"""`blind planner`: serves BLIND sessions over zenoh, several at once (docs/protocol.md).
+"""The planner service: BLIND sessions over zenoh, several at once (docs/protocol.md).
 
 Each session runs one `Method` (Algorithm 1 or a baseline) in a spawned worker process; a
 thread of the planner relays the worker's candidates to a `RemoteCritic`. The planner answers
@@ -8,15 +8,13 @@ gets an error reply, a bad critique a log line.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import multiprocessing
 import secrets
-import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,23 +39,18 @@ from services.remote_critic import (
     SessionInfo,
     SessionStoppedError,
 )
+from services.session_worker import session_worker
 from services.zenoh_config import (
     Keys,
     RemoteError,
-    add_zenoh_args,
-    cfg_from_args,
-    die_with_parent,
-    open_session,
     query,
     reply_with,
-    stop_on_signals,
     wait_for_signal,
 )
 
 if TYPE_CHECKING:
     import zenoh
 
-    from blind_engine.loop.critique import Accept, Candidate, Critique
 
 log = logging.getLogger(__name__)
 
@@ -181,12 +174,19 @@ class PlannerService:
 
     def start(self, query_: zenoh.Query) -> SolveReply:
         """Check a solve request and start its session; the reply names the session."""
+        from blind_engine.loop.episode import BlindCfg
         from blind_engine.methods.registry import METHOD_NAMES
-        from blind_engine.task.features import FEATURE_SETS
+        from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS
 
         if query_.payload is None:
             raise MessageError("solve needs a SolveRequest payload, got none")
         request = decode(SolveRequest, query_.payload.to_bytes())
+        # the method's defaults, named in the session's candidates and result
+        request = replace(
+            request,
+            budget=request.budget or BlindCfg().budget,
+            features=request.features or DEFAULT_FEATURES,
+        )
         if request.method not in METHOD_NAMES:
             raise ValueError(f"method must be one of {METHOD_NAMES}, got {request.method!r}")
         if request.features and request.features not in FEATURE_SETS:
@@ -354,116 +354,21 @@ class PlannerService:
             thread.join(timeout)
 
 
-class PipeCritic:
-    """The worker's Critic: each review goes to the planner process, which asks over zenoh."""
-
-    def __init__(self, conn: Connection) -> None:
-        self.conn = conn
-
-    def review(self, candidate: Candidate) -> Accept | Critique:
-        """Send the candidate to the planner process and wait for its verdict."""
-        self.conn.send(("review", candidate))
-        return self.conn.recv()
-
-
-def session_worker(
-    conn: Connection, request: SolveRequest, problem: bytes, observation: bytes
+def serve(
+    session: zenoh.Session,
+    keys: Keys,
+    ident: str,
+    cfg: PlannerCfg,
+    stop: threading.Event,
+    ready: Callable[[], None] = lambda: None,
 ) -> None:
-    """Body of a session's worker process: run the method, send back the result fields."""
-    die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the planner's to handle; it ends us
-    try:
-        from blind_engine.map.occupancy import OccupancyGrid
-        from blind_engine.methods.config import MethodCfg
-        from blind_engine.methods.problem import Problem
-        from blind_engine.methods.registry import make_method
-        from blind_engine.methods.world import World
-        from services.world import task_settings
-        from sim_scenes.robot import planning_geometry
-
-        task = decode(ProblemMsg, problem)
-        seen = decode(Observation, observation)
-        grid = OccupancyGrid(seen.grid_origin, seen.resolution, seen.grid_states)
-        geometry = planning_geometry((float(task.head[0]), float(task.head[1])))
-        base = MethodCfg()
-        blind_cfg = replace(
-            base.blind, budget=request.budget, features=request.features or base.blind.features
-        )
-        method = make_method(request.method, replace(base, blind=blind_cfg))
-        outcome = method.run(
-            World(geometry, grid, base.trajopt),
-            Problem(
-                start=task.start_q,
-                goal=task.goal_q,
-                start_pose=task.start_pose,
-                goal_pose=task.goal_pose,
-                grid=grid,
-                task=task_settings(task),
-            ),
-            PipeCritic(conn),
-            np.random.default_rng(request.seed),
-        )
-        shown = len(outcome.records)
-        conn.send(
-            (
-                "result",
-                dict(
-                    end=SessionEnd(outcome.end.value),
-                    status=outcome.status,
-                    success=bool(outcome.success),
-                    accepted=any(r.labels is None for r in outcome.records),
-                    teaching_effort=int(
-                        shown if outcome.teaching_effort is None else outcome.teaching_effort
-                    ),
-                    path_length=float(outcome.path_length or 0.0),
-                    iterations=shown,
-                    trajectory=np.zeros((0, 8))
-                    if outcome.trajectory is None
-                    else outcome.trajectory,
-                ),
-            )
-        )
-    except (EOFError, BrokenPipeError):
-        return  # the planner ended the session (critic timeout, shutdown)
-    except Exception as err:  # reported to the planner, which ends the session with it
-        log.exception("session worker failed")
-        conn.send(("error", f"planning failed: {type(err).__name__}: {err}"))
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add `blind planner`."""
-    parser = subparsers.add_parser("planner", help="serve BLIND sessions over zenoh")
-    parser.add_argument("--repeat", type=float, default=1.0, help="seconds between re-puts")
-    parser.add_argument(
-        "--critic-timeout", type=float, default=600.0, help="seconds to wait for one critique"
-    )
-    parser.add_argument("--world-timeout", type=float, default=60.0, help="seconds for the world")
-    parser.add_argument("--keep", type=float, default=600.0, help="seconds to keep results")
-    parser.add_argument("--max-sessions", type=int, default=8, help="sessions served at once")
-    add_zenoh_args(parser, "planner")
-    parser.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Serve sessions until SIGINT or SIGTERM."""
-    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s planner {args.id} %(message)s")
-    cfg = cfg_from_args(args)
-    planner_cfg = PlannerCfg(
-        critic=RemoteCriticCfg(args.repeat, args.critic_timeout),
-        world_timeout=args.world_timeout,
-        keep=args.keep,
-        max_sessions=args.max_sessions,
-    )
-    keys = Keys(cfg.prefix)
-    stop = stop_on_signals()
-    with open_session(cfg) as session:
-        service = PlannerService(session, keys, args.id, planner_cfg)
-        handles = service.declare()
-        token = session.liveliness().declare_token(keys.alive("planner", args.id))
-        print("ready", flush=True)
-        wait_for_signal(stop)
-        token.undeclare()
-        service.shutdown()
-        for handle in handles:
-            handle.undeclare()
-    return 0
+    """Serve sessions on session until stop is set, then end them (each with a result)."""
+    service = PlannerService(session, keys, ident, cfg)
+    handles = service.declare()
+    token = session.liveliness().declare_token(keys.alive("planner", ident))
+    ready()
+    wait_for_signal(stop)
+    token.undeclare()
+    service.shutdown()
+    for handle in handles:
+        handle.undeclare()

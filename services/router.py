@@ -1,43 +1,31 @@
-"""`blind router`: a Python zenoh process in router mode, for processes on several machines.
+"""The router service: a Python zenoh session in router mode, for processes on several machines.
 
 No `zenohd` is packaged here; a session in `mode: router` routes pub/sub, queries and
-liveliness between clients (measured: ~0.6 ms get round trip).
+liveliness between clients (measured: ~0.6 ms get round trip), and enforces the access control
+and authentication of its configuration.
 """
 
 from __future__ import annotations
 
-import argparse
-import logging
+import threading
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from services.zenoh_config import (
-    Keys,
-    add_zenoh_args,
-    cfg_from_args,
-    open_session,
-    stop_on_signals,
-    wait_for_signal,
-)
+from services.zenoh_config import Keys, wait_for_signal
 
-log = logging.getLogger(__name__)
+if TYPE_CHECKING:
+    import zenoh
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add `blind router`."""
-    parser = subparsers.add_parser("router", help="route zenoh traffic between machines")
-    add_zenoh_args(parser, "router", listen=("tcp/0.0.0.0:7447",), connect=())
-    parser.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Serve as a router until SIGINT or SIGTERM."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(message)s")
-    args.mode = args.mode or "router"
-    cfg = cfg_from_args(args)
-    stop = stop_on_signals()
-    with open_session(cfg) as session:
-        token = session.liveliness().declare_token(Keys(cfg.prefix).alive("router", args.id))
-        log.info("routing on %s", ", ".join(cfg.listen) or "the configured endpoints")
-        print("ready", flush=True)
-        wait_for_signal(stop)
-        token.undeclare()
-    return 0
+def serve(
+    session: zenoh.Session,
+    keys: Keys,
+    ident: str,
+    stop: threading.Event,
+    ready: Callable[[], None] = lambda: None,
+) -> None:
+    """Route on session (opened in router mode) until stop is set, with a liveliness token."""
+    token = session.liveliness().declare_token(keys.alive("router", ident))
+    ready()
+    wait_for_signal(stop)
+    token.undeclare()

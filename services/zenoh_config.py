@@ -1,13 +1,12 @@
-"""The one place that turns command-line options into zenoh sessions, and the plumbing they share.
+"""The one place that turns a process's zenoh settings into a session, and the plumbing they share.
 
 Defaults (docs/protocol.md): peer mode, multicast scouting off, gossip on, listen on any free
-loopback port, connect to `tcp/127.0.0.1:7447`. Every role takes `--zenoh-config FILE`,
-`--mode`, `--listen ENDPOINT` and `--connect ENDPOINT` (both repeatable), `--prefix`, `--id`.
+loopback port, connect to `tcp/127.0.0.1:7447` (the command-line options that set them are in
+`clients.cli_args`).
 """
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import json
 import logging
@@ -92,48 +91,6 @@ class Keys:
         if len(parts) != 2 or not ID_PATTERN.fullmatch(parts[0]):
             raise ValueError(f"{key!r} is not a {head}<sid>/<what> key")
         return parts[0]
-
-
-def add_zenoh_args(
-    parser: argparse.ArgumentParser,
-    role: str,
-    listen: tuple[str, ...] = (ANY_LOOPBACK,),
-    connect: tuple[str, ...] = (DEFAULT_ENDPOINT,),
-) -> None:
-    """Add --id, --prefix, --zenoh-config, --mode, --listen, --connect with a role's defaults."""
-    parser.add_argument("--id", default=role, help=f"this process's id (default {role})")
-    parser.add_argument("--prefix", default="blind", help="key expression prefix")
-    parser.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 configuration")
-    parser.add_argument("--mode", choices=("peer", "client", "router"), help="zenoh mode")
-    parser.add_argument(
-        "--listen", action="append", metavar="ENDPOINT", help=f"default {','.join(listen)}"
-    )
-    parser.add_argument(
-        "--connect", action="append", metavar="ENDPOINT", help=f"default {','.join(connect)}"
-    )
-    parser.set_defaults(default_listen=listen, default_connect=connect)
-
-
-def cfg_from_args(args: argparse.Namespace) -> ZenohCfg:
-    """ZenohCfg from parsed options; with a config file, only the options given override it."""
-    if not ID_PATTERN.fullmatch(args.id):
-        raise ValueError(f"--id must match {ID_PATTERN.pattern}, got {args.id!r}")
-    if args.zenoh_config:
-        return ZenohCfg(
-            config_file=args.zenoh_config,
-            mode=args.mode,
-            listen=tuple(args.listen or ()),
-            connect=tuple(args.connect or ()),
-            prefix=args.prefix,
-        )
-    mode = args.mode or "peer"
-    default_listen = () if mode == "client" else args.default_listen
-    return ZenohCfg(
-        mode=mode,
-        listen=tuple(args.listen or default_listen),
-        connect=tuple(args.connect or args.default_connect),
-        prefix=args.prefix,
-    )
 
 
 def build_config(cfg: ZenohCfg) -> zenoh.Config:

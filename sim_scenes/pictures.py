@@ -58,9 +58,8 @@ def _top(solid: Solid) -> float:
     return float(corners(solid.half_extents(), solid.pose, solid.shape == "cylinder")[:, 2].max())
 
 
-def _draw_view(
-    ax: Axes, scene: Scene, grid: OccupancyGrid | None, h: int, v: int, title: str
-) -> None:
+def _draw_world(ax: Axes, scene: Scene, grid: OccupancyGrid | None, h: int, v: int) -> None:
+    """Solids (rotated as they stand), hazards and the observed occupied voxels in one view."""
     for solid in sorted(scene.solids, key=lambda s: _top(s) if v == 1 else 0.0):
         points = corners(solid.half_extents(), solid.pose, solid.shape == "cylinder")
         colour = solid.colour
@@ -89,23 +88,33 @@ def _draw_view(
             linewidth=1.5,
             hatch="xx",
         )
+    _draw_voxels(ax, grid, h, v)
+
+
+def _draw_voxels(ax: Axes, grid: OccupancyGrid | None, h: int, v: int) -> None:
     if grid is not None:
         occupied = grid.occupied_points()
         ax.scatter(occupied[:, h], occupied[:, v], s=1.5, c="k", alpha=0.5, linewidths=0)
+
+
+def _draw_ends(ax: Axes, scene: Scene, h: int, v: int, arms: bool) -> None:
+    """The gripper at the start and the goal (a star and its approach axis), and with `arms`
+    the arm there through its joint origins."""
     for label, q, pose, colour in (
         ("start", scene.start_q, scene.start_pose, "tab:green"),
         ("goal", scene.goal_q, scene.goal_pose, "tab:red"),
     ):
-        arm = arm_points(scene, q)
-        ax.plot(
-            arm[:, h],
-            arm[:, v],
-            "-o",
-            color=colour,
-            markersize=2.5,
-            linewidth=1.5,
-            label=f"arm at {label}",
-        )
+        if arms:
+            arm = arm_points(scene, q)
+            ax.plot(
+                arm[:, h],
+                arm[:, v],
+                "-o",
+                color=colour,
+                markersize=2.5,
+                linewidth=1.5,
+                label=f"arm at {label}",
+            )
         tip, approach = pose[:3, 3], pose[:3, 0] * 0.12
         ax.annotate(
             "",
@@ -114,6 +123,22 @@ def _draw_view(
             arrowprops=dict(arrowstyle="->", color=colour, linewidth=1.5),
         )
         ax.plot(tip[h], tip[v], "*", color=colour, markersize=11, label=f"gripper at {label}")
+
+
+def _finish_view(ax: Axes, h: int, v: int, title: str) -> None:
+    ax.set_title(title)
+    ax.set_xlabel(f"{_AXIS_NAMES[h]} (m)")
+    ax.set_ylabel(f"{_AXIS_NAMES[v]} (m)")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.grid(True, linewidth=0.3)
+
+
+def _draw_view(
+    ax: Axes, scene: Scene, grid: OccupancyGrid | None, h: int, v: int, title: str
+) -> None:
+    _draw_world(ax, scene, grid, h, v)
+    _draw_ends(ax, scene, h, v, arms=True)
     camera = camera_pose(scene, scene.start_q)
     look = camera[:3, 0] * 0.25
     ax.annotate(
@@ -123,21 +148,30 @@ def _draw_view(
         arrowprops=dict(arrowstyle="->", color="tab:purple", linewidth=1.5),
     )
     ax.plot(camera[h, 3], camera[v, 3], "s", color="tab:purple", markersize=6, label="camera")
-    ax.set_title(title)
-    ax.set_xlabel(f"{_AXIS_NAMES[h]} (m)")
-    ax.set_ylabel(f"{_AXIS_NAMES[v]} (m)")
-    ax.set_aspect("equal")
-    ax.autoscale_view()
-    ax.grid(True, linewidth=0.3)
+    _finish_view(ax, h, v, title)
+
+
+def _legend_below(fig: plt.Figure, axes: np.ndarray) -> None:
+    """One legend for both views, under them, outside the data."""
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=7)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def draw_scene(scene: Scene, path: Path, grid: OccupancyGrid | None = None) -> Path:
     """Write a PNG of the scene's side and top views (and the observed occupied voxels)."""
-    fig, axes = plt.subplots(1, 2, figsize=(14, 6.5))
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7.5))
     for ax, (title, h, v) in zip(axes, VIEWS, strict=True):
         _draw_view(ax, scene, grid, h, v, title)
         ax.plot([0], [0], "k+", markersize=10)
-    axes[0].legend(loc="upper left", fontsize=7)
+    _legend_below(fig, axes)
     unsensed = ", ".join(s.name for s in scene.solids if not s.sensed) or "none"
     hazards = ", ".join(h.name for h in scene.hazards) or "none"
     fig.suptitle(
@@ -146,9 +180,46 @@ def draw_scene(scene: Scene, path: Path, grid: OccupancyGrid | None = None) -> P
         f"top view: dotted = overhead (above {OVERHEAD} m)",
         fontsize=9,
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return _save(fig, path)
+
+
+def draw_candidate(
+    path: Path,
+    title: str,
+    trajectory: np.ndarray,
+    segment_steps: np.ndarray,
+    ee_positions: np.ndarray,
+    scene: Scene | None,
+    grid: OccupancyGrid | None,
+) -> Path:
+    """Write a PNG of a candidate trajectory (T+1, 8) in side and top views: each segment's
+    gripper path in its own colour, numbered from 1 as the critics number them, the arm at every
+    segment boundary, over the world (when its scene is known) and the observed voxels."""
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7.5))
+    steps = np.asarray(segment_steps, dtype=int)
+    colours = plt.get_cmap("tab10")
+    for ax, (name, h, v) in zip(axes, VIEWS, strict=True):
+        if scene is not None:
+            _draw_world(ax, scene, grid, h, v)
+            _draw_ends(ax, scene, h, v, arms=False)
+        else:
+            _draw_voxels(ax, grid, h, v)
+        for k, (a, b) in enumerate(steps):
+            colour = colours(k % 10)
+            seg = ee_positions[a : b + 1]
+            ax.plot(seg[:, h], seg[:, v], "-o", ms=2, color=colour, label=f"segment {k + 1}")
+            mid = seg[len(seg) // 2]
+            ax.annotate(str(k + 1), (mid[h], mid[v]), fontsize=9, weight="bold", color=colour)
+        if scene is not None:
+            for t in sorted({0, *steps[:, 1].tolist()}):
+                arm = arm_points(scene, trajectory[t])
+                ax.plot(arm[:, h], arm[:, v], "-", color="0.35", linewidth=0.8, alpha=0.6)
+        _finish_view(ax, h, v, name)
+    _legend_below(fig, axes)
+    fig.suptitle(
+        f"{title} (grey: the arm at segment boundaries; dashed: solids the camera cannot see)",
+        fontsize=9,
+    )
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return _save(fig, path)

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from clients.eval_zenoh import ServiceDiedError, ZenohEvalCfg, run_zenoh_evaluation
+from clients.eval_zenoh import ZenohEvalCfg, run_zenoh_evaluation
 from clients.evaluation import RECORDS_FILE, EvalCfg, plan_episodes
+from clients.processes import ServiceDiedError
 
 
 def tiny(out: Path, task: str = "box") -> EvalCfg:

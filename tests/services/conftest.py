@@ -2,32 +2,17 @@
 
 from __future__ import annotations
 
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from clients.demo import spawn, stop
+from clients.processes import ProcessGroup
 
 
-class Processes:
+class Processes(ProcessGroup):
     """Children of one test (or test module), each logging to its own file in a folder."""
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        self.children: dict[str, subprocess.Popen] = {}
-
-    def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        """Start `blind ARGS` as `name` (a name may be reused once its process has stopped)."""
-        with open(self.folder / f"{name}.log", "ab") as log:
-            self.children[name] = spawn(args, log)
-        return self.children[name]
-
-    def log(self, name: str) -> str:
-        """Everything `name` has written so far."""
-        return (self.folder / f"{name}.log").read_text(errors="replace")
 
     def wait_for(self, name: str, text: str, timeout: float) -> None:
         """Wait until `text` shows in the log of `name`; fail with the log otherwise."""
@@ -37,13 +22,9 @@ class Processes:
                 pytest.fail(f"{name} never wrote {text!r}; its log:\n{self.log(name)[-3000:]}")
             time.sleep(0.1)
 
-    def stop(self, name: str) -> int | None:
+    def stop_one(self, name: str) -> int | None:
         """SIGTERM one child and wait for it; its exit code."""
-        return stop([self.children[name]])[0]
-
-    def stop_all(self) -> list[int | None]:
-        """SIGTERM every child and wait for them all; their exit codes."""
-        return stop(list(self.children.values()))
+        return self.stop([name])[0]
 
 
 def _stopped(folder: Path) -> Iterator[Processes]:
@@ -51,8 +32,9 @@ def _stopped(folder: Path) -> Iterator[Processes]:
     try:
         yield procs
     finally:
+        children = list(procs.children.values())
         procs.stop_all()
-        assert all(c.poll() is not None for c in procs.children.values())
+        assert all(c.poll() is not None for c in children)
 
 
 @pytest.fixture

@@ -130,8 +130,9 @@ def test_critique_labels_must_match_verdict() -> None:
         CritiqueMsg("s", "c", 2, True, (True,))
     with pytest.raises(MessageError, match="labels\\[1\\] must be a bool"):
         decode(CritiqueMsg, encode(CritiqueMsg("s", "c", 2, False, (True, False)))[:-1] + b"\x01")
-    with pytest.raises(MessageError, match="budget must be >= 1"):
-        SolveRequest("w", "c", "blind", 0, 0, "")
+    with pytest.raises(MessageError, match="budget and seed must be >= 0"):
+        SolveRequest("w", "c", "blind", -1, 0, "")
+    assert SolveRequest("w", "c").budget == 0  # the planner's default
 
 
 def test_keys_name_the_session() -> None:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from clients.demo import free_port
+from clients.processes import free_port
 from services.zenoh_config import ZenohCfg, open_session
 
 if TYPE_CHECKING:
@@ -35,7 +35,7 @@ def test_router_joins_two_clients(processes: Processes) -> None:
         assert tokens == {"blind/alive/router/r1"}
         queryable.undeclare()
         subscriber.undeclare()
-    assert processes.stop("router") == 0
+    assert processes.stop_one("router") == 0
 
 
 @pytest.mark.slow
@@ -53,4 +53,5 @@ def test_every_role_in_client_mode_through_the_router(processes: Processes) -> N
     summary = json.loads(processes.log("solve").strip().splitlines()[-1])
     assert summary["teaching_effort"] == 1 and summary["status"] != "", summary
     assert "critic oracle:" in processes.log("solve")
-    assert [processes.stop(name) for name in ("oracle", "planner", "world", "router")] == [0] * 4
+    names = ("oracle", "planner", "world", "router")
+    assert [processes.stop_one(name) for name in names] == [0] * 4

@@ -19,7 +19,7 @@ import numpy as np
 import pexpect
 import pytest
 
-from clients.demo import free_port
+from clients.processes import free_port
 from services.messages import (
     CandidateMsg,
     CritiqueMsg,
@@ -100,7 +100,7 @@ def system(
         yield system
         for subscriber in system.subscribers:
             subscriber.undeclare()
-    codes = dict(zip(procs.children, procs.stop_all(), strict=True))
+    codes = procs.stop_all()
     assert codes["world"] == codes["planner"] == 0, f"services did not stop cleanly: {codes}"
     assert running_with(prefix) == [], "a process of the test system is still running"
 
@@ -148,7 +148,7 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     assert "v must be 1" in system.errors(solve, tampered(good, v=7))[0]
     assert "world must match" in system.errors(solve, tampered(good, world="a/b"))[0]
     assert "method must be one of" in system.errors(solve, tampered(good, method="magic"))[0]
-    assert "budget must be >= 1" in system.errors(solve, tampered(good, budget=0))[0]
+    assert "budget and seed must be >= 0" in system.errors(solve, tampered(good, budget=-1))[0]
     assert "seed must be an integer" in system.errors(solve, tampered(good, seed=math.nan))[0]
     assert "has no session 'nosuch'" in system.errors(keys.session("nosuch", "status"), None)[0]
 
@@ -206,7 +206,7 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
 
     status = query(zs, keys.session(sid, "status"), StatusMsg)
     assert status.state == "running" and status.iteration == 1, "the good session was disturbed"
-    assert procs.stop("oracle") == 0
+    assert procs.stop_one("oracle") == 0
 
 
 @pytest.mark.slow
@@ -301,4 +301,4 @@ def test_solve_command_prints_progress_and_json(system: System, tmp_path: Path) 
     assert record["result"]["teaching_effort"] == summary["teaching_effort"] == 1
     assert Path(summary["picture"]).stat().st_size > 10_000
     assert procs.children["solve"].returncode == (0 if summary["success"] else 1)
-    assert procs.stop("oracle2") == 0
+    assert procs.stop_one("oracle2") == 0

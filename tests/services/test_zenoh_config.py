@@ -8,16 +8,15 @@ from pathlib import Path
 
 import pytest
 
+from clients.cli_args import add_zenoh_args, cfg_from_args
 from services.zenoh_config import (
     ANY_LOOPBACK,
     DEFAULT_ENDPOINT,
     Keys,
     RemoteError,
     ZenohCfg,
-    add_zenoh_args,
     alive,
     build_config,
-    cfg_from_args,
     open_session,
 )
 

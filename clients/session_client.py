@@ -1,0 +1,216 @@
+"""The client side of a planning session over zenoh: start it on a planner, follow its
+candidates, critiques and result, execute the accepted trajectory, write its record and picture.
+
+Used by `blind solve`, `blind demo` and `blind eval --via zenoh`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from clients.world_view import world_view
+from services.messages import (
+    CandidateMsg,
+    CritiqueMsg,
+    ExecuteReply,
+    ExecuteRequest,
+    MessageError,
+    ProblemMsg,
+    ResultMsg,
+    SolveReply,
+    SolveRequest,
+    StatusMsg,
+    decode,
+)
+from services.zenoh_config import Keys, RemoteError, alive, query
+from sim_scenes.pictures import draw_candidate
+
+if TYPE_CHECKING:
+    import zenoh
+
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class SessionLog:
+    """What a client saw of a session: its candidates, critiques and result."""
+
+    session: str
+    candidates: list[CandidateMsg] = field(default_factory=list)
+    critiques: list[CritiqueMsg] = field(default_factory=list)
+    result: ResultMsg | None = None
+
+
+@dataclass(frozen=True)
+class FollowCfg:
+    """How long a client waits for a planner and for its session."""
+
+    #: seconds to wait for a live planner
+    planner_wait: float = 60.0
+    #: seconds the whole session may take
+    session_timeout: float = 3600.0
+
+
+def start_session(
+    session: zenoh.Session,
+    keys: Keys,
+    request: SolveRequest,
+    planner: str | None,
+    cfg: FollowCfg,
+) -> tuple[str, str]:
+    """Ask a live planner (the named one, or the first alive) for a session: (planner, session)."""
+    chosen = alive(session, keys, "planner", planner or "*", cfg.planner_wait)[0]
+    reply = query(session, keys.solve(chosen), SolveReply, request, timeout=10.0)
+    return chosen, reply.session
+
+
+def solve_remote(
+    session: zenoh.Session,
+    keys: Keys,
+    request: SolveRequest,
+    planner: str | None,
+    cfg: FollowCfg,
+    on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
+) -> SessionLog:
+    """Start a session and follow it to its result (RemoteError after the session timeout)."""
+    _, sid = start_session(session, keys, request, planner, cfg)
+    return follow(session, keys, sid, cfg.session_timeout, on_event)
+
+
+def follow(
+    session: zenoh.Session,
+    keys: Keys,
+    sid: str,
+    timeout: float,
+    on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
+) -> SessionLog:
+    """Follow session sid to its result, recording what is put from now on."""
+    record = SessionLog(sid)
+    events: queue.Queue[CandidateMsg | CritiqueMsg | ResultMsg] = queue.Queue()
+    kinds = {"candidate": CandidateMsg, "critique": CritiqueMsg, "result": ResultMsg}
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        what = str(sample.key_expr).rsplit("/", 1)[-1]
+        try:
+            events.put(decode(kinds[what], sample.payload.to_bytes()))
+        except (MessageError, KeyError) as err:
+            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+
+    subscriber = session.declare_subscriber(keys.session(sid, "*"), on_sample)
+    try:
+        deadline = time.monotonic() + timeout
+        seen: set[tuple[str, int]] = set()
+        next_poll = 0.0
+        while record.result is None:
+            if time.monotonic() > deadline:
+                raise RemoteError(f"session {sid} did not end within {timeout} s")
+            if time.monotonic() >= next_poll:  # a result put before we subscribed is not lost
+                status = query(session, keys.session(sid, "status"), StatusMsg)
+                record.result = status.result
+                next_poll = time.monotonic() + 5.0
+            try:
+                event = events.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if isinstance(event, ResultMsg):
+                record.result = event
+                continue
+            tag = (type(event).__name__, event.iteration)
+            if tag in seen:
+                continue
+            seen.add(tag)
+            (record.candidates if isinstance(event, CandidateMsg) else record.critiques).append(
+                event
+            )
+            on_event(event)
+    finally:
+        subscriber.undeclare()
+    return record
+
+
+def describe(event: CandidateMsg | CritiqueMsg) -> str:
+    """One progress line for a candidate or a critique."""
+    if isinstance(event, CandidateMsg):
+        return (
+            f"candidate {event.iteration}: {len(event.segment_steps)} segments, "
+            f"{len(event.trajectory)} waypoints"
+        )
+    if event.accept:
+        return f"  critic {event.critic}: accept"
+    bad = [k + 1 for k, good in enumerate(event.labels) if not good]
+    return f"  critic {event.critic}: bad segments {bad or 'none'} of {len(event.labels)}"
+
+
+def execute(session: zenoh.Session, keys: Keys, world: str, trajectory: np.ndarray) -> ExecuteReply:
+    """Run an accepted trajectory in the world's SAPIEN simulation; what it met."""
+    joints = query(session, keys.world(world, "problem"), ProblemMsg).joint_names
+    request = ExecuteRequest(joints, trajectory)
+    return query(session, keys.world(world, "execute"), ExecuteReply, request, timeout=120.0)
+
+
+def describe_execution(run: ExecuteReply) -> str:
+    """One line on an execution in simulation."""
+    met = ", ".join(run.contacts[:5]) + (" ..." if len(run.contacts) > 5 else "")
+    return (
+        f"executed in simulation: {run.steps} steps, worst tracking error "
+        f"{run.max_tracking_error:.3f} rad, {len(run.contacts)} contacts{': ' + met if met else ''}"
+    )
+
+
+def error_summary(reason: str) -> dict[str, object]:
+    """The `--json` summary of a session that could not run."""
+    return {
+        "status": f"error: {reason}",
+        "accepted": False,
+        "success": False,
+        "teaching_effort": 0,
+        "path_length": 0.0,
+        "session": "",
+    }
+
+
+def write_record(session: zenoh.Session, keys: Keys, record: SessionLog, out: Path) -> dict:
+    """Write the session's JSON record and a picture of its last candidate; their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    assert record.result is not None
+    paths = {"record": str(out / f"{record.session}.json")}
+    body = {
+        "result": record.result.summary(),
+        "trajectory": record.result.trajectory.tolist(),
+        "critiques": [
+            {
+                "iteration": c.iteration,
+                "critic": c.critic,
+                "accept": c.accept,
+                "labels": list(c.labels),
+            }
+            for c in record.critiques
+        ],
+    }
+    Path(paths["record"]).write_text(json.dumps(body, indent=1))
+    if record.candidates:
+        last = record.candidates[-1]
+        scene, grid = world_view(session, keys, last.world)
+        title = f"session {last.session}, candidate {last.iteration}"
+        paths["picture"] = str(
+            draw_candidate(
+                out / f"{record.session}.png",
+                title,
+                last.trajectory,
+                last.segment_steps,
+                last.ee_positions,
+                scene,
+                grid,
+            )
+        )
+    return paths
