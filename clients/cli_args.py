@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from services.messages import ID_PATTERN
+from services.wire import ID_PATTERN
 from services.zenoh_config import ANY_LOOPBACK, DEFAULT_ENDPOINT, ZenohCfg
 
 

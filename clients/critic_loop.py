@@ -10,7 +10,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from services.messages import CandidateMsg, CritiqueMsg, MessageError, ResultMsg, decode, encode
+from services.messages import CandidateMsg, CritiqueMsg, ResultMsg
+from services.wire import MessageError, decode, encode
 from services.zenoh_config import Keys, RemoteError, query
 
 if TYPE_CHECKING:

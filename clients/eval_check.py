@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from clients.evaluation import Episode, EvalCfg, episode_seed, run_planned
+from clients.eval_plan import Episode, EvalCfg, episode_seed
+from clients.evaluation import run_planned
 
 #: episode fields that must be equal, in the order a difference is looked for (those a record
 #: lacks, e.g. `end` in records made before it existed, are skipped)

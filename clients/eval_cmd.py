@@ -117,7 +117,8 @@ def _given(args: argparse.Namespace, **names: str) -> dict[str, object]:
 def main(args: argparse.Namespace) -> int:
     """Validate the arguments, run the evaluation (or the check), print where the tables went."""
     from blind_engine.methods.registry import METHOD_NAMES
-    from clients.evaluation import EvalCfg, run_evaluation
+    from clients.eval_plan import EvalCfg
+    from clients.evaluation import run_evaluation
     from sim_scenes.scene import TASK_NAMES
 
     try:
@@ -187,7 +188,7 @@ def main(args: argparse.Namespace) -> int:
 def _check(args: argparse.Namespace, selected: dict[str, tuple | None]) -> int:
     """`--check RECORDS`: replay the selected episodes; 0 when every one matches its record."""
     from clients.eval_check import Selection, check
-    from clients.evaluation import EvalCfg
+    from clients.eval_plan import EvalCfg
 
     defaults = EvalCfg()
     selection = Selection(**selected, runs=args.runs)

@@ -33,15 +33,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from clients.evaluation import (
-    RECORDS_FILE,
-    Episode,
-    EvalCfg,
-    EvalResult,
-    load_records,
-    plan_episodes,
-    record_outcomes,
-)
+from clients.eval_plan import RECORDS_FILE, Episode, EvalCfg, load_records, plan_episodes
+from clients.eval_pool import record_outcomes
+from clients.evaluation import EvalResult
 from clients.processes import ProcessGroup, free_port
 from clients.session_client import FollowCfg, SessionLog, solve_remote
 from services.messages import SERVICE_ENDS, SolveRequest

@@ -23,14 +23,13 @@ from services.messages import (
     CritiqueMsg,
     ExecuteReply,
     ExecuteRequest,
-    MessageError,
     ProblemMsg,
     ResultMsg,
     SolveReply,
     SolveRequest,
     StatusMsg,
-    decode,
 )
+from services.wire import MessageError, decode
 from services.zenoh_config import Keys, RemoteError, alive, query
 from sim_scenes.pictures import draw_candidate
 

@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
         start_session,
         write_record,
     )
-    from services.messages import MessageError, SolveRequest
+    from services.messages import SolveRequest
+    from services.wire import MessageError
     from services.zenoh_config import Keys, RemoteError, open_session, stop_on_signals
 
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s solve %(message)s")

@@ -1,245 +1,35 @@
-"""Wire messages of docs/protocol.md: frozen dataclasses checked on construction, msgpack maps.
-
-`encode(message)` gives bytes; `decode(Type, payload)` gives the message back or raises
-`MessageError` naming the field and the bad value. Arrays travel as
-`{"dtype", "shape", "data"}` maps; every float array must be finite.
-"""
+"""The wire messages of docs/protocol.md (their encoding: `services.wire`)."""
 
 from __future__ import annotations
 
-import math
-import re
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, ClassVar, TypeVar, get_type_hints
+from typing import Any, ClassVar
 
-import msgpack
 import numpy as np
 
-#: schema version carried in every message as `v`
-VERSION: int = 1
-
-#: ids (worlds, planners, critics, sessions) are one key-expression chunk
-ID_PATTERN = re.compile(r"[A-Za-z0-9_.-]+")
-
-M = TypeVar("M", bound="Message")
-
-
-class MessageError(ValueError):
-    """A payload or a message field that breaks the protocol."""
-
-
-def _array(dtype: str, shape: tuple[int | str | None, ...]) -> dict[str, Any]:
-    """Metadata of a numpy array field; symbolic dims (str) must agree across a message."""
-    return {"array": (np.dtype(dtype), shape)}
-
-
-#: metadata of a string field that must be an id (ID_PATTERN)
-_IDENT: dict[str, Any] = {"id": True}
-
-
-def _sized(dim: str) -> dict[str, Any]:
-    """Metadata of a tuple field whose length is the symbolic dimension dim."""
-    return {"len": dim}
-
-
-@dataclass(frozen=True, eq=False)
-class Message:
-    """Base of every wire message: type and shape checks driven by the field declarations."""
-
-    def __post_init__(self) -> None:
-        dims: dict[str, int] = {}
-        hints = get_type_hints(type(self))
-        for f in fields(self):
-            value = getattr(self, f.name)
-            hint = hints[f.name]
-            if "array" in f.metadata:
-                dtype, shape = f.metadata["array"]
-                object.__setattr__(self, f.name, _check_array(f.name, value, dtype, shape, dims))
-                continue
-            object.__setattr__(self, f.name, _check_scalar(f.name, value, hint))
-            value = getattr(self, f.name)
-            if f.metadata.get("id") and not ID_PATTERN.fullmatch(value):
-                raise MessageError(f"{f.name} must match {ID_PATTERN.pattern}, got {value!r}")
-            if "len" in f.metadata:
-                _bind(dims, f.metadata["len"], len(value), f.name)
-        self.validate()
-
-    def validate(self) -> None:
-        """Checks that relate several fields; subclasses override."""
-
-    def to_wire(self) -> dict[str, Any]:
-        """This message as a plain map of msgpack-able values (without `v`)."""
-        out: dict[str, Any] = {}
-        for f in fields(self):
-            out[f.name] = _to_wire(getattr(self, f.name))
-        return out
-
-
-def _bind(dims: dict[str, int], name: str, size: int, field_name: str) -> None:
-    if dims.setdefault(name, size) != size:
-        raise MessageError(
-            f"{field_name} has {size} along {name}, but another field has {dims[name]}"
-        )
-
-
-def _check_array(
-    name: str,
-    value: Any,
-    dtype: np.dtype,
-    shape: tuple[int | str | None, ...],
-    dims: dict[str, int],
-) -> np.ndarray:
-    try:
-        array = np.asarray(value)
-    except (ValueError, TypeError) as err:
-        raise MessageError(f"{name} is not an array: {err}") from err
-    if array.dtype.kind in "OUSV" or (dtype.kind in "iu" and array.dtype.kind == "f"):
-        raise MessageError(f"{name} must be {dtype} values, got dtype {array.dtype}")
-    array = np.ascontiguousarray(array, dtype=dtype)
-    if array.ndim != len(shape):
-        raise MessageError(f"{name} must have shape {shape}, got {array.shape}")
-    for size, want in zip(array.shape, shape, strict=True):
-        if isinstance(want, int) and size != want:
-            raise MessageError(f"{name} must have shape {shape}, got {array.shape}")
-        if isinstance(want, str):
-            _bind(dims, want, size, name)
-    if dtype.kind == "f" and not np.all(np.isfinite(array)):
-        raise MessageError(f"{name} must be finite, got {array[~np.isfinite(array)][:3]}")
-    return array
-
-
-def _check_scalar(name: str, value: Any, hint: Any) -> Any:
-    """Check (and normalise) a non-array field against its type hint."""
-    origin = getattr(hint, "__origin__", None)
-    if origin is tuple:
-        item = hint.__args__[0]
-        if not isinstance(value, (list, tuple)):
-            raise MessageError(f"{name} must be a list, got {type(value).__name__} {value!r:.60}")
-        return tuple(_check_scalar(f"{name}[{i}]", v, item) for i, v in enumerate(value))
-    if isinstance(hint, type) and issubclass(hint, Message):
-        return _nested(name, value, hint)
-    if hint is bool:
-        if not isinstance(value, (bool, np.bool_)):
-            raise MessageError(f"{name} must be a bool, got {value!r:.60}")
-        return bool(value)
-    if hint is int:
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise MessageError(f"{name} must be an integer, got {value!r:.60}")
-        return int(value)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise MessageError(f"{name} must be a number, got {value!r:.60}")
-        if not math.isfinite(value):
-            raise MessageError(f"{name} must be finite, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise MessageError(f"{name} must be a string, got {value!r:.60}")
-        return value
-    if hint is bytes:
-        if not isinstance(value, (bytes, bytearray)):
-            raise MessageError(f"{name} must be bytes, got {type(value).__name__}")
-        return bytes(value)
-    args = getattr(hint, "__args__", ())
-    if type(None) in args:
-        if value is None:
-            return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _check_scalar(name, value, inner)
-    raise TypeError(f"field {name} has an unsupported type {hint!r}")
-
-
-def _nested(name: str, value: Any, cls: type[M]) -> M:
-    if isinstance(value, cls):
-        return value
-    if not isinstance(value, dict):
-        raise MessageError(f"{name} must be a map for {cls.__name__}, got {value!r:.60}")
-    return _from_wire(cls, value, name)
-
-
-def _to_wire(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return {"dtype": value.dtype.str, "shape": list(value.shape), "data": value.tobytes()}
-    if isinstance(value, Message):
-        return value.to_wire()
-    if isinstance(value, tuple):
-        return [_to_wire(v) for v in value]
-    return value
-
-
-def _array_from_wire(name: str, value: Any, dtype: np.dtype) -> np.ndarray:
-    if not isinstance(value, dict) or set(value) != {"dtype", "shape", "data"}:
-        raise MessageError(f"{name} must be a map with dtype, shape and data, got {value!r:.80}")
-    if value["dtype"] != dtype.str:
-        raise MessageError(f"{name} must have dtype {dtype.str!r}, got {value['dtype']!r}")
-    shape = value["shape"]
-    if not isinstance(shape, list) or not all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape
-    ):
-        raise MessageError(f"{name} shape must be a list of sizes, got {shape!r:.80}")
-    data = value["data"]
-    if not isinstance(data, bytes) or len(data) != math.prod(shape) * dtype.itemsize:
-        size = len(data) if isinstance(data, bytes) else type(data).__name__
-        raise MessageError(f"{name} data holds {size} bytes, shape {shape} needs a different size")
-    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
-
-
-def _from_wire(cls: type[M], data: dict[str, Any], where: str) -> M:
-    names = [f.name for f in fields(cls)]
-    missing = [n for n in names if n not in data]
-    unknown = sorted(str(k) for k in data if k not in names and k != "v")
-    if missing or unknown:
-        raise MessageError(f"{where}: missing fields {missing}, unknown fields {unknown}")
-    kwargs = {}
-    for f in fields(cls):
-        value = data[f.name]
-        if "array" in f.metadata:
-            value = _array_from_wire(f.name, value, f.metadata["array"][0])
-        kwargs[f.name] = value
-    try:
-        return cls(**kwargs)
-    except MessageError as err:
-        raise MessageError(f"{where}: {err}") from err
-
-
-def encode(message: Message) -> bytes:
-    """The msgpack bytes of a message, with the schema version `v`."""
-    return msgpack.packb({"v": VERSION, **message.to_wire()}, use_bin_type=True)
-
-
-def decode(cls: type[M], payload: bytes) -> M:
-    """The message of type cls in payload; MessageError names what is wrong with it."""
-    try:
-        data = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except (msgpack.UnpackException, ValueError) as err:
-        raise MessageError(f"{cls.__name__}: payload is not msgpack ({err})") from err
-    if not isinstance(data, dict):
-        raise MessageError(f"{cls.__name__}: payload must be a map, got {type(data).__name__}")
-    if data.get("v") != VERSION:
-        raise MessageError(f"{cls.__name__}: v must be {VERSION}, got {data.get('v')!r}")
-    return _from_wire(cls, data, cls.__name__)
+from services.wire import IDENT, Message, MessageError, array_field, sized
 
 
 @dataclass(frozen=True, eq=False)
 class Observation(Message):
     """One sensing of the world: the OctoMap and the same map as a three-state voxel grid."""
 
-    world: str = field(metadata=_IDENT)
+    world: str = field(metadata=IDENT)
     #: sequence number of the observation, from 0
     seq: int
     #: time of sensing, Unix seconds
     stamp: float
     #: camera pose in base_link, shape (4, 4)
-    camera_pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
+    camera_pose: np.ndarray = field(metadata=array_field("<f8", (4, 4)))
     #: OctoMap binary (.bt) bytes
     octomap: bytes
     #: voxel edge, metres
     resolution: float
     #: corner of voxel (0, 0, 0), metres, shape (3,)
-    grid_origin: np.ndarray = field(metadata=_array("<f8", (3,)))
+    grid_origin: np.ndarray = field(metadata=array_field("<f8", (3,)))
     #: 0 free, 1 occupied, 2 unknown, shape (nx, ny, nz)
-    grid_states: np.ndarray = field(metadata=_array("|u1", ("nx", "ny", "nz")))
+    grid_states: np.ndarray = field(metadata=array_field("|u1", ("nx", "ny", "nz")))
 
     def validate(self) -> None:
         if self.seq < 0 or self.resolution <= 0:
@@ -254,21 +44,21 @@ class Observation(Message):
 class ProblemMsg(Message):
     """The motion planning problem posed in a world."""
 
-    world: str = field(metadata=_IDENT)
+    world: str = field(metadata=IDENT)
     task: str
     variation: int
     #: planning group joint names, in configuration order
-    joint_names: tuple[str, ...] = field(metadata=_sized("D"))
+    joint_names: tuple[str, ...] = field(metadata=sized("D"))
     #: head pan and tilt, rad, shape (2,)
-    head: np.ndarray = field(metadata=_array("<f8", (2,)))
+    head: np.ndarray = field(metadata=array_field("<f8", (2,)))
     #: start configuration, rad or m, shape (D,)
-    start_q: np.ndarray = field(metadata=_array("<f8", ("D",)))
+    start_q: np.ndarray = field(metadata=array_field("<f8", ("D",)))
     #: goal configuration, rad or m, shape (D,)
-    goal_q: np.ndarray = field(metadata=_array("<f8", ("D",)))
+    goal_q: np.ndarray = field(metadata=array_field("<f8", ("D",)))
     #: gripper pose at the start, shape (4, 4)
-    start_pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
+    start_pose: np.ndarray = field(metadata=array_field("<f8", (4, 4)))
     #: gripper pose at the goal, shape (4, 4)
-    goal_pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
+    goal_pose: np.ndarray = field(metadata=array_field("<f8", (4, 4)))
     #: the task's planning settings (blind_engine.methods.problem.TaskSettings): M trajectories
     #: of its experience graph, and whether unknown space is a feature of the paper's set
     experience_trajectories: int
@@ -289,13 +79,13 @@ class Shape(Message):
     #: "box" or "cylinder" (hazards are boxes)
     kind: str
     #: box: full extents (x, y, z); cylinder: (radius, height) along its local z; metres
-    size: np.ndarray = field(metadata=_array("<f8", (None,)))
+    size: np.ndarray = field(metadata=array_field("<f8", (None,)))
     #: centre pose in base_link, shape (4, 4)
-    pose: np.ndarray = field(metadata=_array("<f8", (4, 4)))
+    pose: np.ndarray = field(metadata=array_field("<f8", (4, 4)))
     #: whether the depth camera sees it (hazards: False)
     sensed: bool
     #: RGB in [0, 1], for pictures, shape (3,)
-    colour: np.ndarray = field(metadata=_array("<f8", (3,)))
+    colour: np.ndarray = field(metadata=array_field("<f8", (3,)))
 
     def validate(self) -> None:
         dims = {"box": 3, "cylinder": 2}.get(self.kind)
@@ -307,7 +97,7 @@ class Shape(Message):
 class Truth(Message):
     """The full geometry of a world, for the oracle critic only."""
 
-    world: str = field(metadata=_IDENT)
+    world: str = field(metadata=IDENT)
     task: str
     variation: int
     solids: tuple[Shape, ...]
@@ -318,8 +108,8 @@ class Truth(Message):
 class SolveRequest(Message):
     """Start a session: solve the world's problem with a method, reviewed by a critic."""
 
-    world: str = field(metadata=_IDENT)
-    critic: str = field(metadata=_IDENT)
+    world: str = field(metadata=IDENT)
+    critic: str = field(metadata=IDENT)
     #: a name of blind_engine.methods.registry.METHOD_NAMES
     method: str = "blind"
     #: N_q, the most candidates shown; 0 for the method's default
@@ -337,28 +127,28 @@ class SolveRequest(Message):
 class SolveReply(Message):
     """The planner's answer to a SolveRequest: the id of the session it started."""
 
-    session: str = field(metadata=_IDENT)
-    planner: str = field(metadata=_IDENT)
+    session: str = field(metadata=IDENT)
+    planner: str = field(metadata=IDENT)
 
 
 @dataclass(frozen=True, eq=False)
 class CandidateMsg(Message):
     """A candidate trajectory put for review."""
 
-    session: str = field(metadata=_IDENT)
-    world: str = field(metadata=_IDENT)
-    critic: str = field(metadata=_IDENT)
-    planner: str = field(metadata=_IDENT)
+    session: str = field(metadata=IDENT)
+    world: str = field(metadata=IDENT)
+    critic: str = field(metadata=IDENT)
+    planner: str = field(metadata=IDENT)
     method: str
     iteration: int
     budget: int
-    joint_names: tuple[str, ...] = field(metadata=_sized("D"))
+    joint_names: tuple[str, ...] = field(metadata=sized("D"))
     #: waypoints, rad or m, shape (T+1, D)
-    trajectory: np.ndarray = field(metadata=_array("<f8", ("T+1", "D")))
+    trajectory: np.ndarray = field(metadata=array_field("<f8", ("T+1", "D")))
     #: first and last waypoint of each segment, shape (K, 2)
-    segment_steps: np.ndarray = field(metadata=_array("<i8", ("K", 2)))
+    segment_steps: np.ndarray = field(metadata=array_field("<i8", ("K", 2)))
     #: gripper_link position per waypoint, metres, shape (T+1, 3)
-    ee_positions: np.ndarray = field(metadata=_array("<f8", ("T+1", 3)))
+    ee_positions: np.ndarray = field(metadata=array_field("<f8", ("T+1", 3)))
 
     def validate(self) -> None:
         if self.iteration < 1:
@@ -376,8 +166,8 @@ class CandidateMsg(Message):
 class CritiqueMsg(Message):
     """A critic's verdict on one iteration: accept, or a label per segment."""
 
-    session: str = field(metadata=_IDENT)
-    critic: str = field(metadata=_IDENT)
+    session: str = field(metadata=IDENT)
+    critic: str = field(metadata=IDENT)
     iteration: int
     accept: bool
     #: True = good, one per segment; empty when accept
@@ -429,9 +219,9 @@ SERVICE_ENDS: frozenset[SessionEnd] = frozenset(
 class ResultMsg(Message):
     """How a session ended."""
 
-    session: str = field(metadata=_IDENT)
-    world: str = field(metadata=_IDENT)
-    planner: str = field(metadata=_IDENT)
+    session: str = field(metadata=IDENT)
+    world: str = field(metadata=IDENT)
+    planner: str = field(metadata=IDENT)
     method: str
     #: one of SessionEnd's values
     end: str
@@ -444,7 +234,7 @@ class ResultMsg(Message):
     path_length: float
     iterations: int
     #: final trajectory, shape (T+1, D) or (0, D)
-    trajectory: np.ndarray = field(metadata=_array("<f8", (None, "D")))
+    trajectory: np.ndarray = field(metadata=array_field("<f8", (None, "D")))
     #: seconds from the request to the end
     wall_time: float
 
@@ -478,7 +268,7 @@ class ResultMsg(Message):
 class StatusMsg(Message):
     """Where a session is: running at an iteration, or finished with its result."""
 
-    session: str = field(metadata=_IDENT)
+    session: str = field(metadata=IDENT)
     #: "running" or "finished"
     state: str
     iteration: int
@@ -496,9 +286,9 @@ class StatusMsg(Message):
 class ExecuteRequest(Message):
     """A trajectory for the world to execute in simulation."""
 
-    joint_names: tuple[str, ...] = field(metadata=_sized("D"))
+    joint_names: tuple[str, ...] = field(metadata=sized("D"))
     #: waypoints, rad or m, shape (T+1, D)
-    trajectory: np.ndarray = field(metadata=_array("<f8", ("T+1", "D")))
+    trajectory: np.ndarray = field(metadata=array_field("<f8", ("T+1", "D")))
 
     def validate(self) -> None:
         if self.trajectory.shape[0] < 2:

@@ -21,7 +21,6 @@ import numpy as np
 
 from services.messages import (
     CritiqueMsg,
-    MessageError,
     Observation,
     ProblemMsg,
     ResultMsg,
@@ -29,8 +28,6 @@ from services.messages import (
     SolveReply,
     SolveRequest,
     StatusMsg,
-    decode,
-    encode,
 )
 from services.remote_critic import (
     CriticTimeoutError,
@@ -40,6 +37,7 @@ from services.remote_critic import (
     SessionStoppedError,
 )
 from services.session_worker import session_worker
+from services.wire import MessageError, decode, encode
 from services.zenoh_config import (
     Keys,
     RemoteError,

@@ -13,7 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from blind_engine.loop.critique import Accept, Candidate, Critique
-from services.messages import CandidateMsg, CritiqueMsg, encode
+from services.messages import CandidateMsg, CritiqueMsg
+from services.wire import encode
 
 
 class CriticTimeoutError(RuntimeError):

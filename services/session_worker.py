@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from services.messages import Observation, ProblemMsg, SessionEnd, SolveRequest, decode
+from services.messages import Observation, ProblemMsg, SessionEnd, SolveRequest
+from services.wire import decode
 from services.zenoh_config import die_with_parent
 
 if TYPE_CHECKING:

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from services.messages import ExecuteReply, ExecuteRequest, Observation, decode, encode
+from services.messages import ExecuteReply, ExecuteRequest, Observation
 from services.scene_messages import observe_message, problem_message, truth_message
+from services.wire import decode, encode
 from services.zenoh_config import Keys, reply_with, wait_for_signal
 
 if TYPE_CHECKING:

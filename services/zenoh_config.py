@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeVar
 
-from services.messages import ID_PATTERN, Message, MessageError, decode, encode
+from services.wire import ID_PATTERN, Message, MessageError, decode, encode
 
 if TYPE_CHECKING:
     import zenoh

@@ -10,7 +10,8 @@ import pytest
 
 from clients.cli import main as cli_main
 from clients.eval_check import first_difference
-from clients.evaluation import EvalCfg, run_evaluation
+from clients.eval_plan import EvalCfg
+from clients.evaluation import run_evaluation
 
 
 def _record(**changes: object) -> dict:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from clients.eval_plan import RECORDS_FILE, EvalCfg, plan_episodes
 from clients.eval_zenoh import ZenohEvalCfg, run_zenoh_evaluation
-from clients.evaluation import RECORDS_FILE, EvalCfg, plan_episodes
 from clients.processes import ServiceDiedError
 
 

@@ -9,16 +9,10 @@ import pytest
 
 from clients.cli import main as cli_main
 from clients.eval_cmd import parse_names, parse_variations
+from clients.eval_plan import EvalCfg, episode_seed, load_records, plan_episodes
 from clients.eval_report import summarise
-from clients.evaluation import (
-    EvalCfg,
-    EvalResult,
-    episode_seed,
-    load_records,
-    no_experience_path,
-    plan_episodes,
-    run_evaluation,
-)
+from clients.eval_worlds import no_experience_path
+from clients.evaluation import EvalResult, run_evaluation
 
 
 def test_variations_count_means_zero_to_n_minus_one() -> None:

@@ -11,7 +11,6 @@ import pytest
 from services.messages import (
     CandidateMsg,
     CritiqueMsg,
-    MessageError,
     Observation,
     ResultMsg,
     SessionEnd,
@@ -19,9 +18,8 @@ from services.messages import (
     SolveRequest,
     StatusMsg,
     Truth,
-    decode,
-    encode,
 )
+from services.wire import MessageError, decode, encode
 from services.zenoh_config import Keys
 
 JOINTS = tuple(f"j{i}" for i in range(8))

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from blind_engine.loop.critique import Accept, Candidate, Critique
-from services.messages import CandidateMsg, CritiqueMsg, decode
+from services.messages import CandidateMsg, CritiqueMsg
 from services.remote_critic import CriticTimeoutError, RemoteCritic, RemoteCriticCfg, SessionInfo
+from services.wire import decode
 
 INFO = SessionInfo("s1", "box0", "oracle", "p", "blind", 20, tuple(f"j{i}" for i in range(8)))
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.messages import Truth, decode, encode
+from services.messages import Truth
 from services.scene_messages import problem_message, scene_from_messages, truth_message
+from services.wire import decode, encode
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import make_scene
 

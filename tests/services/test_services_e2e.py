@@ -25,13 +25,12 @@ from services.messages import (
     CritiqueMsg,
     ExecuteReply,
     ExecuteRequest,
-    Message,
     ProblemMsg,
     SolveReply,
     SolveRequest,
     StatusMsg,
-    encode,
 )
+from services.wire import Message, encode
 from services.zenoh_config import ANY_LOOPBACK, Keys, ZenohCfg, alive, open_session, query
 
 if TYPE_CHECKING:

@@ -1,0 +1,140 @@
+"""What every episode on one world shares: its scene, observed map, ground truth and planners'
+world, made once per worker process, and its experience graph, planned once per evaluation
+and kept in `experience/` for every worker and every resume.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from blind_engine.map.occupancy import OccupancyGrid
+from blind_engine.methods.config import MethodCfg
+from blind_engine.methods.experience import plan_experience
+from blind_engine.methods.problem import Problem
+from blind_engine.methods.world import World
+from blind_engine.task.experience import ExperienceGraph, NoExperienceError
+from clients.eval_plan import EvalCfg, method_cfg, world_seed
+from sim_scenes.ground_truth import GroundTruth
+from sim_scenes.robot import planning_geometry
+from sim_scenes.scene import Scene, make_scene
+from sim_scenes.sensing import observe
+
+EXPERIENCE_DIR = "experience"
+
+EXPERIENCE_LOG = "experience.jsonl"
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedWorld:
+    """What every episode on one (task, variation) shares: the scene, the map, the truth, and
+    the planners' world on that map."""
+
+    scene: Scene
+    #: the robot's observed map, from one scan at the start configuration
+    grid: OccupancyGrid
+    truth: GroundTruth
+    #: distance field and planners on the map, shared by every method
+    planning: World
+    #: seconds the preparation took
+    prepare_time: float
+
+    def problem(self, experience: ExperienceGraph | None = None) -> Problem:
+        """The world's planning problem, with a G_exp planned in it earlier or none."""
+        s = self.scene
+        return Problem(
+            s.start_q, s.goal_q, s.start_pose, s.goal_pose, self.grid, s.planning, experience
+        )
+
+
+@lru_cache(maxsize=4)
+def prepare_world(task: str, variation: int) -> PreparedWorld:
+    """Scene, observation, grid and ground truth of a world, made once per worker process."""
+    start = time.perf_counter()
+    scene = make_scene(task, variation)
+    grid = observe(scene).to_grid()
+    return PreparedWorld(
+        scene=scene,
+        grid=grid,
+        truth=GroundTruth(scene),
+        planning=World(planning_geometry(scene.head), grid, MethodCfg().trajopt),
+        prepare_time=time.perf_counter() - start,
+    )
+
+
+def experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
+    """Where the evaluation keeps the G_exp of a world (named by its base seed)."""
+    return cfg.out / EXPERIENCE_DIR / f"{task}_v{variation}_s{cfg.seed}.npz"
+
+
+def no_experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
+    """Where the evaluation notes why a world's G_exp could not be planned: its graph methods'
+    episodes are failures, on resume too."""
+    return experience_path(cfg, task, variation).with_suffix(".none")
+
+
+def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str, Any]:
+    """Plan G_exp of a world (Algorithm 1, line 2) from the world's own seed and save it, or
+    note why it could not be planned.
+
+    Every graph method and run on the world reuses it, as Algorithm 1 allows reuse of G_exp in
+    the same world; the file makes it the same in every worker and on resume.
+    """
+    task, variation = world_key
+    world = prepare_world(task, variation)
+    seed = world_seed(cfg.seed, task, variation)
+    start = time.perf_counter()
+    path = experience_path(cfg, task, variation)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        graph = plan_experience(
+            world.planning, world.problem(), method_cfg(cfg), np.random.default_rng(seed)
+        )
+    except NoExperienceError as err:
+        graph, path, content = None, no_experience_path(cfg, task, variation), str(err).encode()
+    else:
+        content = graph.to_npz_bytes()
+    partial = path.with_suffix(f".{os.getpid()}.part")
+    partial.write_bytes(content)
+    partial.replace(path)
+    return {
+        "task": task,
+        "variation": variation,
+        "seed": seed,
+        "build_time": time.perf_counter() - start,
+        "world_time": world.prepare_time,
+        "nodes": 0 if graph is None else len(graph.configs),
+        "trajectories": 0 if graph is None else len(graph.trajectories),
+    }
+
+
+@lru_cache(maxsize=4)
+def load_experience(path: Path) -> ExperienceGraph:
+    """A saved G_exp, read once per worker process."""
+    return ExperienceGraph.from_npz_bytes(path.read_bytes())
+
+
+def experience_planned(cfg: EvalCfg, task: str, variation: int) -> bool:
+    """Whether a world's G_exp was planned: saved, or noted as impossible."""
+    return (
+        experience_path(cfg, task, variation).exists()
+        or no_experience_path(cfg, task, variation).exists()
+    )
+
+
+def experience_of(
+    cfg: EvalCfg, task: str, variation: int
+) -> tuple[ExperienceGraph | None, str | None]:
+    """A world's G_exp, planned first if no worker has, or None and why it cannot be planned."""
+    if not experience_planned(cfg, task, variation):
+        build_experience_file((task, variation), cfg)
+    path = experience_path(cfg, task, variation)
+    if path.exists():
+        return load_experience(path), None
+    return None, no_experience_path(cfg, task, variation).read_text()
