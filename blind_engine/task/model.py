@@ -26,8 +26,8 @@ class TaskModel:
     positions: np.ndarray
     #: end-effector rotation of each node, shape (n, 3, 3), or None (grid cells)
     rotations: np.ndarray | None
-    #: joint configuration of each node, shape (n, 8), or None (grid cells)
-    configs: np.ndarray | None
+    #: joint configuration of each node, shape (n, 8); NaN where a node has none (grid cells)
+    configs: np.ndarray
     #: normalised time in [0, 1] of each node, shape (n,), or None (times follow path order)
     times: np.ndarray | None
     #: source node of each edge, shape (E,)

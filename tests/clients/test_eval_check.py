@@ -105,3 +105,17 @@ def test_a_selection_matching_nothing_or_a_missing_file_is_refused(tmp_path, cap
     assert "no episode" in capsys.readouterr().err
     assert _check(tmp_path / "absent.jsonl") == 2
     assert "no records file" in capsys.readouterr().err
+
+
+GOLDEN = Path(__file__).parents[2] / "docs" / "results" / "golden" / "episodes.jsonl.gz"
+
+
+@pytest.mark.slow
+def test_a_slice_of_the_golden_records_replays(capsys) -> None:
+    """Box v0 with BLIND, PBLIND, Graph + Cartesian and TRAJOPT, as committed: every discrete
+    outcome exactly; floats to 1e-6, since other machines' BLAS kernels differ in the last bits
+    (docs/results/golden/README.md)."""
+    methods = "blind,pblind,graph_cartesian,trajopt"
+    picked = ("--tasks", "box", "--methods", methods, "--variations", "0-0", "--runs", "1")
+    assert _check(GOLDEN, *picked, "--tolerance", "1e-6") == 0, capsys.readouterr().out
+    assert "4 of 4 episodes" in capsys.readouterr().out
