@@ -2,7 +2,8 @@
 
 A change meant to keep behaviour must give, episode for episode, the same trajectories, efforts,
 labels and verdicts as the records made before it. The selected episodes are run again exactly as
-`blind eval` ran them (same base seed, feature set and budget; experience graphs planned afresh
+`blind eval` ran them (same base seed, feature set, budget and graph protocol; records without
+one shared a G_exp per world; experience graphs planned afresh
 in a temporary folder, so that a change to their planning shows too), and each replay is compared
 field by field with its record; floats must be equal, not close.
 """
@@ -152,11 +153,12 @@ def replay(
     tolerance: float = 0.0,
 ) -> list[Mismatch]:
     """Run the recorded episodes again; the mismatches (an episode that failed to run is one)."""
-    groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
     for record in records:
-        groups.setdefault((record["features"], record["budget"]), []).append(record)
+        protocol = record.get("graphs", "shared")
+        groups.setdefault((record["features"], record["budget"], protocol), []).append(record)
     mismatches = []
-    for (features, budget), group in groups.items():
+    for (features, budget, protocol), group in groups.items():
         episodes = []
         for r in group:
             ep = Episode(r["task"], r["method"], r["variation"], r["run"], r["seed"])
@@ -177,6 +179,7 @@ def replay(
                 seed=seed,
                 budget=budget,
                 progress=progress,
+                graphs=protocol,
             )
             done, errors, _, _ = run_planned(cfg, episodes)
         by_key = {(r["task"], r["method"], r["variation"], r["run"]): r for r in done}

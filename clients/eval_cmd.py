@@ -80,6 +80,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--features", help="reward feature set (default: the best)")
     parser.add_argument("--seed", type=int, help="base seed of every episode (default 0)")
     parser.add_argument("--budget", type=int, help="query budget N_q per episode (default 20)")
+    parser.add_argument(
+        "--graphs",
+        choices=("run", "shared"),
+        help="experience graphs: one per world and run, each from its own seed (default), or one "
+        "per world shared by its runs",
+    )
+    parser.add_argument(
+        "--experience-dir",
+        type=Path,
+        help="folder of the experience graphs (default OUT/experience); evaluations with the same "
+        "seed and protocol may share one",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--via",
@@ -141,6 +153,8 @@ def main(args: argparse.Namespace) -> int:
                 features="features",
                 seed="seed",
                 budget="budget",
+                graphs="graphs",
+                experience_dir="experience_dir",
             ),
             progress=not args.no_progress,
         )

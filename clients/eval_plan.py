@@ -40,10 +40,20 @@ def episode_seed(base: int, task: str, method: str, variation: int, run: int) ->
     return int(np.random.SeedSequence(base, spawn_key=spawn_key).generate_state(1, np.uint64)[0])
 
 
-def world_seed(base: int, task: str, variation: int) -> int:
-    """The seed of a world's preparation (the experience graph), shared by all its episodes."""
-    spawn_key = (_name_key(task), variation)
+def world_seed(base: int, task: str, variation: int, run: int | None = None) -> int:
+    """The seed of an experience graph: of a world's run (`run` given: each run plans its own) or
+    of the world (shared by all its runs)."""
+    spawn_key = (_name_key(task), variation) + (() if run is None else (run,))
     return int(np.random.SeedSequence(base, spawn_key=spawn_key).generate_state(1, np.uint64)[0])
+
+
+#: the experience-graph protocols: "run" plans one G_exp per world and run, from the run's own
+#: seed, so that runs are independent draws as in the paper; "shared" plans one per world for
+#: all its runs (the protocol of the results before issue 14)
+GRAPH_PROTOCOLS: tuple[str, ...] = ("run", "shared")
+
+#: key of a G_exp: (task, variation, run), run None when the world's runs share it
+GraphKey = tuple[str, int, int | None]
 
 
 @dataclass(frozen=True)
@@ -72,12 +82,21 @@ class EvalCfg:
     goal_tolerance: float = GOAL_TOLERANCE
     #: draw a progress bar with an ETA on stderr
     progress: bool = True
+    #: experience-graph protocol of GRAPH_PROTOCOLS
+    graphs: str = "run"
+    #: where the experience graphs are kept (default: OUT/experience); evaluations with the same
+    #: seed and protocol may share one folder, and its graphs, if the planners are unchanged
+    experience_dir: Path | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
         for name in ("runs", "workers", "budget"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.graphs not in GRAPH_PROTOCOLS:
+            raise ValueError(f"graphs must be one of {GRAPH_PROTOCOLS}, got {self.graphs!r}")
+        if self.experience_dir is not None:
+            object.__setattr__(self, "experience_dir", Path(self.experience_dir))
         if self.features not in FEATURE_SETS:
             raise ValueError(
                 f"unknown feature set {self.features!r}; choose one of {sorted(FEATURE_SETS)}"
@@ -105,6 +124,11 @@ class Episode:
         return (self.task, self.method, self.variation, self.run)
 
 
+def graph_key(cfg: EvalCfg, episode: Episode) -> GraphKey:
+    """The G_exp an episode's graph method plans on, under the evaluation's protocol."""
+    return (episode.task, episode.variation, episode.run if cfg.graphs == "run" else None)
+
+
 def plan_episodes(cfg: EvalCfg) -> list[Episode]:
     """Every episode of the evaluation, ordered world by world so that workers reuse worlds."""
     return [
@@ -122,8 +146,9 @@ def load_records(
     """Finished episodes of an earlier, interrupted evaluation in `path`, by episode key.
 
     A last line cut short by the interruption is dropped (the file is rewritten without it).
-    Raises ValueError when a planned episode was recorded with another seed, feature set or
-    budget, since the two would not be the same experiment.
+    Raises ValueError when a planned episode was recorded with another seed, feature set,
+    budget or graph protocol (in-process records without one used "shared"; sessions over zenoh
+    plan their own), since the two would not be the same experiment.
     """
     if not path.exists():
         return {}
@@ -142,8 +167,17 @@ def load_records(
             ) from err
         key = (rec["task"], rec["method"], int(rec["variation"]), int(rec["run"]))
         if key in seeds:
-            ours = {"seed": seeds[key], "features": cfg.features, "budget": cfg.budget}
-            theirs = {name: rec[name] for name in ours}
+            ours = {
+                "seed": seeds[key],
+                "features": cfg.features,
+                "budget": cfg.budget,
+                "graphs": cfg.graphs,
+            }
+            theirs = {name: rec[name] for name in ("seed", "features", "budget")}
+            theirs["graphs"] = rec.get("graphs", "shared")
+            if rec.get("via") == "zenoh":
+                # a session plans its own G_exp in the planner: no graph file, no protocol
+                del ours["graphs"], theirs["graphs"]
             if ours != theirs:
                 raise ValueError(
                     f"{path}:{number}: episode {key} was recorded with {theirs}, this evaluation "

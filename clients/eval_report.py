@@ -59,6 +59,12 @@ TABLE2_ROWS: tuple[tuple[str | None, str, str], ...] = (
 
 Record = Mapping[str, Any]
 
+#: how the tables name each experience-graph protocol (`clients.eval_plan.GRAPH_PROTOCOLS`)
+GRAPH_PROTOCOL_NOTES: dict[str, str] = {
+    "run": "one per world and run, planned from the run's own seed",
+    "shared": "one per world, shared by its runs and methods",
+}
+
 
 def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if values else None
@@ -136,12 +142,14 @@ def table_notes(
     episodes = sorted({s["episodes"] for by_m in summary.values() for s in by_m.values()})
     features = sorted({str(r["features"]) for r in records})
     budgets = sorted({int(r["budget"]) for r in records})
+    protocols = sorted({r.get("graphs", "shared") for r in records})
     return [
         "Teaching effort: candidates shown until approval; a failed episode is counted at the "
         f"query budget ({', '.join(map(str, budgets))}). Success rate: share of episodes whose "
         "trajectory the oracle approved (TRAJOPT: whose one trajectory is safe). Path length: "
         "mean joint-space length of approved trajectories.",
         f"Episodes per cell: {', '.join(map(str, episodes))}. Features: {', '.join(features)}. "
+        f"Experience graphs: {'; '.join(GRAPH_PROTOCOL_NOTES[p] for p in protocols)}. "
         "The paper's figures are in parentheses.",
     ]
 

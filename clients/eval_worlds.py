@@ -1,6 +1,7 @@
 """What every episode on one world shares: its scene, observed map, ground truth and planners'
-world, made once per worker process, and its experience graph, planned once per evaluation
-and kept in `experience/` for every worker and every resume.
+world, made once per worker process, and its experience graphs (one per run, or one shared by
+the runs), each planned once per evaluation and kept in `experience/` for every worker and every
+resume.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from blind_engine.methods.experience import plan_experience
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
 from blind_engine.task.experience import ExperienceGraph, NoExperienceError
-from clients.eval_plan import EvalCfg, method_cfg, world_seed
+from clients.eval_plan import EvalCfg, GraphKey, method_cfg, world_seed
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
 from sim_scenes.scene import Scene, make_scene
@@ -68,36 +69,40 @@ def prepare_world(task: str, variation: int) -> PreparedWorld:
     )
 
 
-def experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
-    """Where the evaluation keeps the G_exp of a world (named by its base seed)."""
-    return cfg.out / EXPERIENCE_DIR / f"{task}_v{variation}_s{cfg.seed}.npz"
+def experience_path(cfg: EvalCfg, key: GraphKey) -> Path:
+    """Where the evaluation keeps a G_exp (named by world, run if it has its own, base seed)."""
+    task, variation, run = key
+    folder = cfg.experience_dir or cfg.out / EXPERIENCE_DIR
+    per_run = "" if run is None else f"_r{run}"
+    return folder / f"{task}_v{variation}{per_run}_s{cfg.seed}.npz"
 
 
-def no_experience_path(cfg: EvalCfg, task: str, variation: int) -> Path:
-    """Where the evaluation notes why a world's G_exp could not be planned: its graph methods'
+def no_experience_path(cfg: EvalCfg, key: GraphKey) -> Path:
+    """Where the evaluation notes why a G_exp could not be planned: its graph methods'
     episodes are failures, on resume too."""
-    return experience_path(cfg, task, variation).with_suffix(".none")
+    return experience_path(cfg, key).with_suffix(".none")
 
 
-def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str, Any]:
-    """Plan G_exp of a world (Algorithm 1, line 2) from the world's own seed and save it, or
-    note why it could not be planned.
+def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
+    """Plan a G_exp (Algorithm 1, line 2) from its own seed and save it, or note why it could
+    not be planned.
 
-    Every graph method and run on the world reuses it, as Algorithm 1 allows reuse of G_exp in
-    the same world; the file makes it the same in every worker and on resume.
+    Every graph method of the world (and run, if the runs do not share it) reuses it, as
+    Algorithm 1 allows reuse of G_exp in the same world; the file makes it the same in every
+    worker and on resume.
     """
-    task, variation = world_key
+    task, variation, run = key
     world = prepare_world(task, variation)
-    seed = world_seed(cfg.seed, task, variation)
+    seed = world_seed(cfg.seed, task, variation, run)
     start = time.perf_counter()
-    path = experience_path(cfg, task, variation)
+    path = experience_path(cfg, key)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         graph = plan_experience(
             world.planning, world.problem(), method_cfg(cfg), np.random.default_rng(seed)
         )
     except NoExperienceError as err:
-        graph, path, content = None, no_experience_path(cfg, task, variation), str(err).encode()
+        graph, path, content = None, no_experience_path(cfg, key), str(err).encode()
     else:
         content = graph.to_npz_bytes()
     partial = path.with_suffix(f".{os.getpid()}.part")
@@ -106,6 +111,7 @@ def build_experience_file(world_key: tuple[str, int], cfg: EvalCfg) -> dict[str,
     return {
         "task": task,
         "variation": variation,
+        "run": run,
         "seed": seed,
         "build_time": time.perf_counter() - start,
         "world_time": world.prepare_time,
@@ -120,21 +126,16 @@ def load_experience(path: Path) -> ExperienceGraph:
     return ExperienceGraph.from_npz_bytes(path.read_bytes())
 
 
-def experience_planned(cfg: EvalCfg, task: str, variation: int) -> bool:
-    """Whether a world's G_exp was planned: saved, or noted as impossible."""
-    return (
-        experience_path(cfg, task, variation).exists()
-        or no_experience_path(cfg, task, variation).exists()
-    )
+def experience_planned(cfg: EvalCfg, key: GraphKey) -> bool:
+    """Whether a G_exp was planned: saved, or noted as impossible."""
+    return experience_path(cfg, key).exists() or no_experience_path(cfg, key).exists()
 
 
-def experience_of(
-    cfg: EvalCfg, task: str, variation: int
-) -> tuple[ExperienceGraph | None, str | None]:
-    """A world's G_exp, planned first if no worker has, or None and why it cannot be planned."""
-    if not experience_planned(cfg, task, variation):
-        build_experience_file((task, variation), cfg)
-    path = experience_path(cfg, task, variation)
+def experience_of(cfg: EvalCfg, key: GraphKey) -> tuple[ExperienceGraph | None, str | None]:
+    """A G_exp, planned first if no worker has, or None and why it cannot be planned."""
+    if not experience_planned(cfg, key):
+        build_experience_file(key, cfg)
+    path = experience_path(cfg, key)
     if path.exists():
         return load_experience(path), None
-    return None, no_experience_path(cfg, task, variation).read_text()
+    return None, no_experience_path(cfg, key).read_text()

@@ -25,6 +25,7 @@ from clients.eval_plan import (
     RECORDS_FILE,
     Episode,
     EvalCfg,
+    graph_key,
     load_records,
     method_cfg,
     plan_episodes,
@@ -121,7 +122,7 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     graph, reason = None, None
     if method.uses_experience:
         start = time.perf_counter()
-        graph, reason = experience_of(cfg, episode.task, episode.variation)
+        graph, reason = experience_of(cfg, graph_key(cfg, episode))
         prepare_time += time.perf_counter() - start
     scene = world.scene
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
@@ -140,6 +141,7 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
         "seed": episode.seed,
         "features": result.features,
         "budget": cfg.budget,
+        "graphs": cfg.graphs,
         "success": result.success,
         "status": result.status,
         "teaching_effort": result.teaching_effort,
@@ -193,8 +195,8 @@ def run_planned(
     """Run the planned episodes not yet in cfg's records: (records in plan order, errors, episodes
     run now, episodes skipped as their G_exp build raised).
 
-    First the experience graphs of the worlds that graph methods still need are planned, one
-    world per worker, so that no two workers plan the same one.
+    First the experience graphs that graph methods still need are planned, one graph per
+    worker, so that no two workers plan the same one.
     """
     cfg.out.mkdir(parents=True, exist_ok=True)
     path = cfg.out / RECORDS_FILE
@@ -203,17 +205,17 @@ def run_planned(
     methods = sorted({e.method for e in planned})
     graph_methods = [m for m in methods if make_method(m).uses_experience]
     tasks = list(dict.fromkeys(e.task for e in planned))
-    worlds = sorted(
-        {(e.task, e.variation) for e in todo if e.method in graph_methods},
-        key=lambda w: (tasks.index(w[0]), w[1]),
+    graphs = sorted(
+        {graph_key(cfg, e) for e in todo if e.method in graph_methods},
+        key=lambda k: (tasks.index(k[0]), k[1], -1 if k[2] is None else k[2]),
     )
-    worlds = [w for w in worlds if not experience_planned(cfg, *w)]
+    graphs = [k for k in graphs if not experience_planned(cfg, k)]
     bars = {"disable": not cfg.progress, "dynamic_ncols": True}
-    with tqdm(total=len(worlds), unit="G_exp", desc="experience graphs", **bars) as bar:
-        errors = run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar)
+    with tqdm(total=len(graphs), unit="G_exp", desc="experience graphs", **bars) as bar:
+        errors = run_jobs(build_experience_file, graphs, cfg, cfg.out / EXPERIENCE_LOG, bar)
     no_graph = {tuple(e["item"]) for e in errors}
     runnable = [
-        e for e in todo if not (e.method in graph_methods and (e.task, e.variation) in no_graph)
+        e for e in todo if not (e.method in graph_methods and graph_key(cfg, e) in no_graph)
     ]
     initial = len(planned) - len(todo)
     with tqdm(total=len(planned), initial=initial, unit="episode", desc="episodes", **bars) as bar:

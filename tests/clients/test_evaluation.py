@@ -9,9 +9,16 @@ import pytest
 
 from clients.cli import main as cli_main
 from clients.eval_cmd import parse_names, parse_variations
-from clients.eval_plan import EvalCfg, episode_seed, load_records, plan_episodes
+from clients.eval_plan import (
+    EvalCfg,
+    episode_seed,
+    graph_key,
+    load_records,
+    plan_episodes,
+    world_seed,
+)
 from clients.eval_report import summarise
-from clients.eval_worlds import no_experience_path
+from clients.eval_worlds import experience_path, no_experience_path
 from clients.evaluation import EvalResult, run_evaluation
 
 
@@ -99,11 +106,32 @@ def test_resume_rejects_records_of_another_seed(tmp_path) -> None:
         load_records(path, [episode], cfg)
 
 
+def test_each_run_plans_its_own_graph_unless_the_graphs_are_shared(tmp_path) -> None:
+    """Per-run protocol: the methods of a run share its G_exp, runs do not; shared: one per world.
+    Records of the shared protocol (and older ones, which name none) are not resumed by it."""
+    per_run = EvalCfg(out=tmp_path, tasks=("box",), methods=("blind", "pblind"), variations=(3,))
+    keys = {graph_key(per_run, e) for e in plan_episodes(per_run)}
+    assert keys == {("box", 3, run) for run in range(per_run.runs)}
+    assert len({world_seed(0, "box", 3, run) for run in range(5)} | {world_seed(0, "box", 3)}) == 6
+    shared = EvalCfg(out=tmp_path, tasks=("box",), variations=(3,), graphs="shared")
+    assert {graph_key(shared, e) for e in plan_episodes(shared)} == {("box", 3, None)}
+    assert experience_path(shared, ("box", 3, None)).name == "box_v3_s0.npz"
+    assert experience_path(per_run, ("box", 3, 1)).name == "box_v3_r1_s0.npz"
+    (episode, *_) = plan_episodes(per_run)
+    rec = {"task": "box", "method": "blind", "variation": 3, "run": 0, "seed": episode.seed}
+    rec |= {"features": per_run.features, "budget": per_run.budget}
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(json.dumps(rec) + "\n")
+    assert list(load_records(path, [episode], shared)) == [episode.key]
+    with pytest.raises(ValueError, match="'graphs': 'shared'"):
+        load_records(path, [episode], per_run)
+
+
 def test_resume_drops_a_line_cut_short(tmp_path) -> None:
     cfg = EvalCfg(out=tmp_path, tasks=("box",), methods=("blind",), variations=(0,), runs=2)
     first, second = plan_episodes(cfg)
     rec = {"task": "box", "method": "blind", "variation": 0, "run": 0, "seed": first.seed}
-    rec |= {"features": cfg.features, "budget": cfg.budget}
+    rec |= {"features": cfg.features, "budget": cfg.budget, "graphs": cfg.graphs}
     path = tmp_path / "episodes.jsonl"
     path.write_text(json.dumps(rec) + "\n" + json.dumps(rec)[:20])
     assert list(load_records(path, [first, second], cfg)) == [first.key]
@@ -123,7 +151,7 @@ TINY |= {"budget": 2, "progress": False}
 ARTEFACTS = ("summary.json", "table1.md", "table2.md", "diagnostics.md", "episodes.csv")
 ARTEFACTS += ("summary.csv",)
 ARTEFACTS += ("effort_success.png", "reward_box.png", "episodes.jsonl", "experience.jsonl")
-ARTEFACTS += ("experience/box_v0_s0.npz",)
+ARTEFACTS += ("experience/box_v0_r0_s0.npz",)
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +186,7 @@ def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_pa
     """Where no TrajOpt solve yields a G_exp (noted by an earlier run), BLIND's episode is a
     failure counted at the budget, not a skipped one; TRAJOPT still runs there."""
     cfg = EvalCfg(out=tmp_path, workers=1, **TINY)
-    marker = no_experience_path(cfg, "box", 0)
+    marker = no_experience_path(cfg, ("box", 0, 0))
     marker.parent.mkdir(parents=True)
     marker.write_text("no trajectory of G_exp was found in 21 attempts")
     result = run_evaluation(cfg)
@@ -168,7 +196,7 @@ def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_pa
     assert blind["status"] == "no experience graph: no trajectory of G_exp was found in 21 attempts"
     assert blind["iterations"] == [] and blind["trajectory"] is None
     assert result.summary["box"]["blind"]["episodes"] == 1
-    assert not (tmp_path / "experience" / "box_v0_s0.npz").exists()
+    assert not (tmp_path / "experience" / "box_v0_r0_s0.npz").exists()
 
 
 @pytest.mark.slow
