@@ -15,12 +15,12 @@ from tqdm import tqdm
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.loop.episode import IterationRecord
 from blind_engine.methods.config import MethodCfg
+from blind_engine.methods.models import method_task_model
 from blind_engine.methods.registry import (
     make_method,
     no_experience_result,
 )
-from blind_engine.task.experience import ExperienceGraph, task_model
-from blind_engine.task.features import make_features
+from blind_engine.task.experience import ExperienceGraph
 from clients.eval_plan import (
     RECORDS_FILE,
     Episode,
@@ -88,19 +88,7 @@ def reward_graph(
     world: PreparedWorld, graph: ExperienceGraph, weights: np.ndarray, mcfg: MethodCfg
 ) -> dict[str, list]:
     """The task model of a graph episode with w . phi on every edge, for the reward plot."""
-    c = mcfg.blind
-    scene = world.scene
-    model = task_model(
-        graph,
-        scene.start_q,
-        scene.goal_q,
-        scene.start_pose,
-        scene.goal_pose,
-        lambda points: make_features(
-            c.features, world.grid, points, c.n_centres, scene.planning.unknown_space_feature
-        ),
-        c.length_weight,
-    )
+    model = method_task_model(world.planning, world.problem(graph), graph, mcfg.blind, mcfg.grid)
     return {
         "positions": np.round(model.positions, 4).tolist(),
         "src": model.src.tolist(),

@@ -1,4 +1,5 @@
-"""BIRL's PolicyWalk sampler (Ramachandran & Amir 2007) over the critique likelihood (Sec. V-B)."""
+"""BIRL's PolicyWalk sampler (Ramachandran & Amir 2007) over the critique likelihood (Sec. V-B),
+with several chains run side by side: one batched DP serves every chain's proposal at once."""
 
 from __future__ import annotations
 
@@ -18,24 +19,26 @@ class BirlCfg:
 
     #: rationality alpha of the critic in p_i ~ exp(alpha Q(s_i, a_i))
     alpha: float = 20.0
-    #: proposals per run of the chain
+    #: proposals per chain
     chain_length: int = 2000
     #: grid step delta of the weights
     step: float = 0.05
-    #: proposals discarded before samples are kept
+    #: proposals of each chain discarded before samples are kept
     burn_in: int = 400
-    #: keep every thin-th state after burn-in
+    #: keep every thin-th state of each chain after burn-in
     thin: int = 4
     #: weights live in [-bound, bound]^k
     bound: float = 1.0
+    #: independent chains, run side by side (their samples are pooled)
+    chains: int = 1
 
     def __post_init__(self) -> None:
         if not (self.alpha > 0 and self.step > 0 and self.bound > 0):
             raise ValueError(f"alpha, step and bound must be positive, got {self}")
-        if not (0 <= self.burn_in < self.chain_length and self.thin >= 1):
+        if not (0 <= self.burn_in < self.chain_length and self.thin >= 1 and self.chains >= 1):
             raise ValueError(
                 f"need 0 <= burn_in ({self.burn_in}) < chain_length ({self.chain_length}), "
-                f"thin >= 1 ({self.thin})"
+                f"thin >= 1 ({self.thin}), chains >= 1 ({self.chains})"
             )
 
 
@@ -49,7 +52,7 @@ class BirlResult:
     mean: np.ndarray
     #: highest-posterior weights visited, shape (k,)
     map: np.ndarray
-    #: kept samples, shape (s, k)
+    #: kept samples of all chains, shape (s, k)
     samples: np.ndarray
     #: share of proposals accepted
     acceptance_rate: float
@@ -67,39 +70,45 @@ def policy_walk(
 
     Each proposal moves one coordinate by +-delta and is accepted with probability
     min(1, exp(logpost' - logpost)); outside the box the prior is zero, so it is rejected.
-    init (snapped to the grid) defaults to all zeros.
+    cfg.chains chains step together, their rewards (chains, E) solved by one batched DP.
+    init (k,) for every chain, or (chains, k), snapped to the grid, defaults to all zeros.
     """
-    k = model.features.shape[1]
-    solver = QSolver(model)
-    loglik = CritiqueLikelihood(solver, edges, good, cfg.alpha)
+    k, C, L = model.features.shape[1], cfg.chains, cfg.chain_length
+    loglik = CritiqueLikelihood(QSolver(model), edges, good, cfg.alpha)
+
+    def evaluate(rewards: np.ndarray) -> np.ndarray:
+        """(C,) log-likelihoods of edge-major rewards (E, C); one chain takes the 1-D DP."""
+        return np.array([loglik(rewards[:, 0])]) if C == 1 else loglik(rewards)
+
     limit = int(np.floor(cfg.bound / cfg.step + 1e-9))
-    m = np.zeros(k, dtype=np.int64) if init is None else np.rint(np.asarray(init) / cfg.step)
-    m = np.clip(m.astype(np.int64), -limit, limit)
-    reward = model.reward(m * cfg.step)
-    lp = loglik(reward)
-    best_m, best_lp = m.copy(), lp
-    coords = rng.integers(k, size=cfg.chain_length)
-    signs = rng.choice(np.array([-1, 1]), size=cfg.chain_length)
-    log_u = np.log(rng.random(cfg.chain_length))
+    start = np.zeros(k) if init is None else np.asarray(init, dtype=float) / cfg.step
+    m = np.clip(np.rint(np.broadcast_to(start, (C, k))).astype(np.int64), -limit, limit)
+    reward = np.stack([model.reward(row * cfg.step) for row in m], axis=1)
+    lp = evaluate(reward)
+    best_m, best_lp = m.copy(), lp.copy()
+    coords = rng.integers(k, size=(L, C))
+    signs = rng.choice(np.array([-1, 1]), size=(L, C))
+    log_u = np.log(rng.random((L, C)))
+    chains = np.arange(C)
     samples, accepted = [], 0
-    for t in range(cfg.chain_length):
+    for t in range(L):
         i, sgn = coords[t], signs[t]
-        if abs(m[i] + sgn) <= limit:
-            proposal = reward + (sgn * cfg.step) * model.features[:, i]
-            lp_new = loglik(proposal)
-            if log_u[t] < lp_new - lp:
-                m[i] += sgn
-                reward, lp = proposal, lp_new
-                accepted += 1
-                if lp > best_lp:
-                    best_m, best_lp = m.copy(), lp
+        proposal = reward + model.features[:, i] * (sgn * cfg.step)
+        lp_new = evaluate(proposal)
+        take = (np.abs(m[chains, i] + sgn) <= limit) & (log_u[t] < lp_new - lp)
+        if take.any():
+            m[chains[take], i[take]] += sgn[take]
+            reward[:, take], lp[take] = proposal[:, take], lp_new[take]
+            accepted += int(take.sum())
+            better = take & (lp > best_lp)
+            best_m[better], best_lp[better] = m[better], lp[better]
         if t >= cfg.burn_in and (t - cfg.burn_in) % cfg.thin == 0:
             samples.append(m * cfg.step)
-    samples_arr = np.array(samples)
+    samples_arr = np.concatenate(samples)
     return BirlResult(
         informative=len(loglik.edges),
         mean=samples_arr.mean(axis=0),
-        map=best_m * cfg.step,
+        map=best_m[np.argmax(best_lp)] * cfg.step,
         samples=samples_arr,
-        acceptance_rate=accepted / cfg.chain_length,
+        acceptance_rate=accepted / (L * C),
     )

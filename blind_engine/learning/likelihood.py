@@ -1,4 +1,5 @@
-"""Q* by exact DP on the task DAG and the critique likelihood of Sec. V-B, in log space."""
+"""Q* by exact DP on the task DAG and the critique likelihood of Sec. V-B, in log space, for one
+reward vector or a batch of them (one per chain of PolicyWalk, or per posterior sample)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,12 @@ from blind_engine.task.model import TaskModel
 
 
 class QSolver:
-    """Exact Q* of a TaskModel (deterministic, undiscounted, V(goal) = 0), one pass per height."""
+    """Exact Q* of a TaskModel (deterministic, undiscounted, V(goal) = 0), one pass per height.
+
+    Batches of rewards run edge-major, (E, C), so that a pass is one contiguous block; a pass
+    whose sources all have the same number of actions (each height of a trellis-shaped G_exp)
+    takes its maxima over a reshaped block, several times faster than a segmented reduction.
+    """
 
     def __init__(self, model: TaskModel) -> None:
         self.model = model
@@ -17,20 +23,38 @@ class QSolver:
         self._passes = []
         for sl in model.height_slices():
             local_first = np.flatnonzero(first[sl])
-            self._passes.append((sl, local_first, src[sl][local_first]))
+            widths = np.diff(np.append(local_first, sl.stop - sl.start))
+            width = int(widths[0]) if np.all(widths == widths[0]) else 0
+            self._passes.append((sl, local_first, src[sl][local_first], model.dst[sl], width))
         group = np.cumsum(first) - 1
         starts = np.flatnonzero(first)
         self.group_start = starts[group]
         self.group_end = np.append(starts[1:], len(src))[group]
 
     def solve(self, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Q (E,) of every edge and V (n,) of every node under edge rewards (E,)."""
-        dst = self.model.dst
-        V = np.zeros(self.model.n_nodes)
-        Q = np.empty(len(reward))
-        for sl, local_first, nodes in self._passes:
-            Q[sl] = reward[sl] + V[dst[sl]]
-            V[nodes] = np.maximum.reduceat(Q[sl], local_first)
+        """Q (E,) of every edge and V (n,) of every node under edge rewards (E,), or Q (C, E) and
+        V (C, n) under a batch of rewards (C, E)."""
+        reward = np.asarray(reward, dtype=float)
+        if reward.ndim == 1:
+            V = np.zeros(self.model.n_nodes)
+            Q = np.empty(len(reward))
+            for sl, local_first, nodes, dst, _ in self._passes:
+                Q[sl] = reward[sl] + V[dst]
+                V[nodes] = np.maximum.reduceat(Q[sl], local_first)
+            return Q, V
+        Q, V = self.solve_edge_major(np.ascontiguousarray(reward.T))
+        return np.ascontiguousarray(Q.T), np.ascontiguousarray(V.T)
+
+    def solve_edge_major(self, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Q (E, C) and V (n, C) under a batch of rewards laid out edge-major, (E, C)."""
+        V = np.zeros((self.model.n_nodes, reward.shape[1]))
+        Q = np.empty_like(reward)
+        for sl, local_first, nodes, dst, width in self._passes:
+            Q[sl] = reward[sl] + V[dst]
+            if width:
+                V[nodes] = Q[sl].reshape(len(nodes), width, -1).max(axis=1)
+            else:
+                V[nodes] = np.maximum.reduceat(Q[sl], local_first, axis=0)
         return Q, V
 
 
@@ -58,20 +82,31 @@ class CritiqueLikelihood:
         self.alternatives = np.where(self.valid, cols, 0)
         self.others = self.valid & (cols != self.edges[:, None])
 
-    def __call__(self, reward: np.ndarray) -> float:
-        """Log-likelihood of the critiques under edge rewards (E,)."""
-        if not len(self.edges):
-            return 0.0
-        Q, _ = self.solver.solve(reward)
+    def __call__(self, reward: np.ndarray) -> float | np.ndarray:
+        """Log-likelihood of the critiques under edge rewards (E,), or (C,) of a batch of rewards
+        laid out edge-major, (E, C)."""
+        reward = np.asarray(reward, dtype=float)
+        if reward.ndim == 1:
+            if not len(self.edges):
+                return 0.0
+            Q, _ = self.solver.solve(reward)
+            axis, valid, others = -1, self.valid, self.others
+        else:
+            if not len(self.edges):
+                return np.zeros(reward.shape[1])
+            Q, _ = self.solver.solve_edge_major(reward)
+            axis, valid, others = 1, self.valid[:, :, None], self.others[:, :, None]
         scores = self.alpha * Q[self.alternatives]
-        total = _masked_logsumexp(scores, self.valid)
+        total = _masked_logsumexp(scores, valid, axis)
         good = self.alpha * Q[self.edges]
-        bad = _masked_logsumexp(scores, self.others)
-        return float(np.where(self.good, good, bad).sum() - total.sum())
+        bad = _masked_logsumexp(scores, others, axis)
+        good_mask = self.good if reward.ndim == 1 else self.good[:, None]
+        value = np.where(good_mask, good, bad).sum(axis=0) - total.sum(axis=0)
+        return float(value) if reward.ndim == 1 else value
 
 
-def _masked_logsumexp(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """log sum_j exp(x_ij) over the j where mask_ij, per row (scipy's is 10x slower here)."""
+def _masked_logsumexp(x: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
+    """log sum_j exp(x) over the j of `axis` where mask (scipy's is 10x slower here)."""
     x = np.where(mask, x, -np.inf)
-    top = x.max(axis=1)
-    return top + np.log(np.exp(x - top[:, None]).sum(axis=1))
+    top = x.max(axis=axis, keepdims=True)
+    return (top + np.log(np.exp(x - top).sum(axis=axis, keepdims=True))).squeeze(axis)

@@ -32,11 +32,10 @@ from blind_engine.methods.cartesian import CartesianPlanner
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
 from blind_engine.methods.followers import GuidedFollower
+from blind_engine.methods.models import method_task_model
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
-from blind_engine.task.experience import NoExperienceError, task_model
-from blind_engine.task.features import make_features
-from blind_engine.task.grid import grid_task_model
+from blind_engine.task.experience import NoExperienceError
 from blind_engine.trajopt.solver import random_initial_trajectory
 
 METHOD_NAMES: tuple[str, ...] = (
@@ -117,31 +116,13 @@ class LoopMethod:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
         _check_world(world, self.cfg)
         c = self.cfg.blind
-        start_pose, goal_pose = problem.start_pose, problem.goal_pose
-
-        def features(points: np.ndarray):
-            unknown = problem.task.unknown_space_feature
-            return make_features(c.features, problem.grid, points, c.n_centres, unknown)
-
+        graph = None
         if self.model == "graph":
             try:
                 graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
             except NoExperienceError as err:
                 return no_experience_result(self.name, self.cfg, str(err))
-            model = task_model(
-                graph, problem.start, problem.goal, start_pose, goal_pose, features, c.length_weight
-            )
-        else:
-            model = grid_task_model(
-                world.field,
-                problem.start,
-                problem.goal,
-                start_pose,
-                goal_pose,
-                features,
-                c.length_weight,
-                self.cfg.grid,
-            )
+        model = method_task_model(world, problem, graph, c, self.cfg.grid)
         if self.motion == "guided":
             follower = GuidedFollower(world, c.orientation_weight)
         else:

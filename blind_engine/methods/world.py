@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from typing import TypeVar
+
 import numpy as np
 
 from blind_engine.map.distance_field import DistanceField
@@ -9,6 +13,11 @@ from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.guided import GuidedTrajOpt
+
+T = TypeVar("T")
+
+#: what a world keeps of its derived objects (task models), least recently used dropped first
+CACHE_SIZE: int = 8
 
 
 class World:
@@ -25,6 +34,23 @@ class World:
         self.planner = GuidedTrajOpt(geometry, self.field, cfg)
         self.kinematics = self.planner.kinematics
         self.frames = self.planner.frames
+        self._cache: OrderedDict[Hashable, tuple[object, object]] = OrderedDict()
+
+    def cached(self, key: Hashable, owner: object, build: Callable[[], T]) -> T:
+        """build(), made once per key on this world (a task model per graph and settings).
+
+        owner is an object the key refers to by identity (a graph, or None); it is kept with
+        the value so that its identity stays unique, and checked when the key is found.
+        """
+        hit = self._cache.get(key)
+        if hit is not None and hit[0] is owner:
+            self._cache.move_to_end(key)
+            return hit[1]  # type: ignore[return-value]
+        value = build()
+        self._cache[key] = (owner, value)
+        while len(self._cache) > CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return value
 
     def clearance(self, q: np.ndarray) -> float:
         """Least signed distance (m) of the robot's moving spheres to the map at q (8,)."""

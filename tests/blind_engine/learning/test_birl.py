@@ -119,3 +119,35 @@ def test_policy_walk_is_reproducible_and_fast() -> None:
 def test_bad_config_is_rejected() -> None:
     with pytest.raises(ValueError, match="burn_in"):
         BirlCfg(chain_length=10, burn_in=10)
+
+
+def test_batched_dp_and_likelihood_match_one_reward_at_a_time() -> None:
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    solver = QSolver(model)
+    rewards = np.random.default_rng(1).normal(size=(5, model.n_edges))
+    Q, V = solver.solve(rewards)
+    path = dp_path(model, rewards[0])
+    edges = model.edge_ids(path)
+    good = np.arange(len(edges)) % 3 != 1
+    lik = CritiqueLikelihood(solver, edges, good, alpha=9.0)
+    batched = lik(np.ascontiguousarray(rewards.T))
+    for c, reward in enumerate(rewards):
+        q, v = solver.solve(reward)
+        np.testing.assert_allclose(Q[c], q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(V[c], v, rtol=0, atol=1e-12)
+        assert batched[c] == pytest.approx(lik(reward), rel=1e-12)
+
+
+def test_chains_run_side_by_side_pool_their_samples_and_are_reproducible() -> None:
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    edges = model.edge_ids(dp_path(model, model.reward(np.zeros(model.features.shape[1]))))
+    good = np.arange(len(edges)) % 2 == 0
+    cfg = BirlCfg(chains=4, chain_length=200, burn_in=40, thin=8)
+    a = policy_walk(model, edges, good, cfg, np.random.default_rng(2))
+    b = policy_walk(model, edges, good, cfg, np.random.default_rng(2))
+    np.testing.assert_array_equal(a.samples, b.samples)
+    assert a.samples.shape == (4 * 20, model.features.shape[1])
+    per_chain = a.samples.reshape(20, 4, -1)[-1]
+    assert len({row.tobytes() for row in per_chain}) > 1, "the chains did not move apart"

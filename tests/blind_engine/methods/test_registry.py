@@ -12,10 +12,12 @@ from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
+from blind_engine.methods.models import method_task_model
 from blind_engine.methods.problem import Problem, TaskSettings
 from blind_engine.methods.registry import METHOD_NAMES, make_method
 from blind_engine.methods.world import World
-from blind_engine.task.experience import ExperienceGraph
+from blind_engine.task.experience import ExperienceGraph, task_model
+from blind_engine.task.features import make_features
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
 from sim_scenes.scene import custom_scene, make_scene
@@ -89,6 +91,29 @@ def test_every_method_name_is_made_and_unknown_names_are_rejected() -> None:
             OccupancyGrid(np.zeros(3), 0.1, np.zeros((1, 1, 1), np.uint8)),
             TaskSettings("box"),
         )
+
+
+def test_the_task_model_is_built_once_per_world_and_graph_and_equals_a_fresh_one(
+    hot_plate,
+) -> None:
+    _, world, problem = hot_plate
+    cfg, graph = MethodCfg(), problem.experience
+    model = method_task_model(world, problem, graph, cfg.blind, cfg.grid)
+    assert method_task_model(world, problem, graph, cfg.blind, cfg.grid) is model
+    c = cfg.blind
+    fresh = task_model(
+        graph,
+        problem.start,
+        problem.goal,
+        problem.start_pose,
+        problem.goal_pose,
+        lambda p: make_features(c.features, problem.grid, p, c.n_centres, True),
+        c.length_weight,
+    )
+    for name in ("src", "dst", "features", "edge_length", "positions", "configs"):
+        np.testing.assert_array_equal(getattr(model, name), getattr(fresh, name))
+    copy = dataclasses.replace(graph)
+    assert method_task_model(world, problem, copy, cfg.blind, cfg.grid) is not model
 
 
 def test_a_method_refuses_a_world_planned_with_other_settings(hot_plate) -> None:
