@@ -22,8 +22,16 @@ class RewardLearner(Protocol):
         """The weights behind the last reward, (k,), or None if it has none."""
         ...
 
-    def learn(self, edges: np.ndarray, good: np.ndarray, rng: np.random.Generator) -> None:
-        """Take in the labels of the critiqued edges (all critiques so far are kept)."""
+    def learn(
+        self,
+        edges: np.ndarray,
+        good: np.ndarray,
+        rng: np.random.Generator,
+        trajectory: np.ndarray | None = None,
+        segment_steps: tuple[tuple[int, int], ...] = (),
+    ) -> None:
+        """Take in the labels of the critiqued edges (all critiques so far are kept), and the
+        candidate's trajectory (T+1, 8) with its segments, one per edge."""
         ...
 
 
@@ -54,8 +62,15 @@ class BirlLearner:
         """The current estimate, (k,)."""
         return self._w.copy()
 
-    def learn(self, edges: np.ndarray, good: np.ndarray, rng: np.random.Generator) -> None:
-        """Add the labels and rerun PolicyWalk."""
+    def learn(
+        self,
+        edges: np.ndarray,
+        good: np.ndarray,
+        rng: np.random.Generator,
+        trajectory: np.ndarray | None = None,
+        segment_steps: tuple[tuple[int, int], ...] = (),
+    ) -> None:
+        """Add the labels and rerun PolicyWalk (the paper's likelihood sees edges only)."""
         self._edges += [int(e) for e in edges]
         self._good += [bool(g) for g in good]
         np.add.at(self._balance, np.asarray(edges), np.where(np.asarray(good, bool), 1.0, -1.0))
@@ -81,7 +96,14 @@ class PenaltyLearner:
         """PBLIND has no feature weights."""
         return None
 
-    def learn(self, edges: np.ndarray, good: np.ndarray, rng: np.random.Generator) -> None:
+    def learn(
+        self,
+        edges: np.ndarray,
+        good: np.ndarray,
+        rng: np.random.Generator,
+        trajectory: np.ndarray | None = None,
+        segment_steps: tuple[tuple[int, int], ...] = (),
+    ) -> None:
         """Penalise the edges labelled bad."""
         np.add.at(self._bad, np.asarray(edges)[~np.asarray(good, dtype=bool)], self.penalty)
 
@@ -102,5 +124,12 @@ class RandomLearner:
         """The weights drawn last, (k,)."""
         return self._w.copy()
 
-    def learn(self, edges: np.ndarray, good: np.ndarray, rng: np.random.Generator) -> None:
+    def learn(
+        self,
+        edges: np.ndarray,
+        good: np.ndarray,
+        rng: np.random.Generator,
+        trajectory: np.ndarray | None = None,
+        segment_steps: tuple[tuple[int, int], ...] = (),
+    ) -> None:
         """Nothing is learned."""

@@ -16,11 +16,18 @@ import numpy as np
 
 from blind_engine.learning.birl import BirlCfg
 from blind_engine.learning.learners import RewardLearner
+from blind_engine.learning.safety import SafetyCfg
 from blind_engine.loop.critique import Accept, Candidate, Critic, Critique
-from blind_engine.loop.guidance import bellman_ford_path
+from blind_engine.loop.guidance import bellman_ford_path, ranked_paths
+from blind_engine.task.cells import CellCfg
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.features import DEFAULT_FEATURES
 from blind_engine.task.model import TaskModel
+
+#: the critique likelihoods of BLIND's learner: "segment" (a segment is bad where the arm enters
+#: a hidden obstacle's cell, `blind_engine.learning.safety`) or "paper" (Sec. V-B's softmax over
+#: the actions of the segment's start state, `blind_engine.learning.likelihood`)
+LIKELIHOODS: tuple[str, ...] = ("segment", "paper")
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,9 @@ class BlindCfg:
     experience: ExperienceCfg = field(default_factory=ExperienceCfg)
     #: reward per unit edge length subtracted in every method (ties go to short paths)
     length_weight: float = 0.05
+    #: reward subtracted per switch between two trajectories of G_exp in every method: a path
+    #: that hops between trajectories asks Guided TrajOpt for motions nobody planned
+    switch_cost: float = 0.0
     #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
     penalty: float = 1.0
     #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
@@ -49,12 +59,32 @@ class BlindCfg:
     bad_edge_penalty: float = 100.0
     #: weight of the guidance targets' orientation in Guided TrajOpt; 0 constrains position only
     orientation_weight: float = 0.0
+    #: BLIND's critique likelihood, one of LIKELIHOODS
+    likelihood: str = "paper"
+    #: prior and sampler of the segment likelihood
+    safety: SafetyCfg = field(default_factory=SafetyCfg)
+    #: the workspace cells of the segment likelihood
+    cells: CellCfg = field(default_factory=CellCfg)
+    #: segment likelihood: paths planned per candidate at most; the next-ranked path is tried
+    #: when a planned motion is less likely good than its path promised by verify_ratio
+    tries: int = 1
+    verify_ratio: float = 0.5
+    #: segment likelihood: when the best path's probability that every segment is good falls
+    #: below this, new trajectories are planned into G_exp (0: never)
+    grow_below: float = 0.0
+    #: trajectories planned per growth, and growths per episode at most
+    grow_trajectories: int = 3
+    max_growths: int = 6
 
     def __post_init__(self) -> None:
         if self.budget < 1:
             raise ValueError(f"budget must be at least 1, got {self.budget}")
         if self.estimate not in ("mean", "map"):
             raise ValueError(f"estimate must be 'mean' or 'map', got {self.estimate!r}")
+        if self.likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {self.likelihood!r}")
+        if self.tries < 1 or not 0 <= self.grow_below < 1:
+            raise ValueError(f"need tries >= 1 and 0 <= grow_below < 1, got {self}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +101,16 @@ class Motion:
     ee_positions: np.ndarray
     #: per guidance target (interior path node), whether the motion reached it
     targets_met: tuple[bool, ...]
+
+
+class Grower(Protocol):
+    """Plans new trajectories into G_exp when its paths run out (`blind_engine.methods.growth`)."""
+
+    def grow(
+        self, model: TaskModel, learner: RewardLearner, rng: np.random.Generator
+    ) -> tuple[TaskModel, int] | None:
+        """The task model on the grown G_exp and the trajectories added, or None if none was."""
+        ...
 
 
 class PathFollower(Protocol):
@@ -103,6 +143,13 @@ class IterationRecord:
     planning_time: float
     #: seconds spent learning from this iteration's critique (BIRL), 0 when accepted
     learning_time: float
+    #: motions planned for this candidate (the segment likelihood tries the next-ranked path
+    #: when a motion is less likely good than its path promised)
+    planned: int = 1
+    #: trajectories added to G_exp before this candidate
+    grown: int = 0
+    #: the segment likelihood's log P(every segment good) of the candidate as planned, or None
+    log_safe: float | None = None
 
 
 class EpisodeEnd(StrEnum):
@@ -167,12 +214,14 @@ class BlindEpisode:
         cfg: BlindCfg,
         rng: np.random.Generator,
         method: str = "blind",
+        grower: Grower | None = None,
     ) -> None:
         self.model, self.follower, self.learner = model, follower, learner
-        self.cfg, self.rng, self.method = cfg, rng, method
+        self.cfg, self.rng, self.method, self.grower = cfg, rng, method, grower
         self.records: list[IterationRecord] = []
-        self._pending: tuple[Candidate, tuple[int, ...], Motion, float, float] | None = None
+        self._pending: tuple[Candidate, tuple[int, ...], Motion, dict] | None = None
         self._outcome: EpisodeResult | None = None
+        self._growths = 0
 
     @property
     def done(self) -> bool:
@@ -187,32 +236,83 @@ class BlindEpisode:
                 f"(done={self.done}, pending={self._pending is not None})"
             )
         t0 = time.perf_counter()
-        weights_reward = self.learner.reward(self.rng)
-        path = bellman_ford_path(self.model, weights_reward)
-        t1 = time.perf_counter()
-        motion = self.follower.follow(self.model, path, self.rng)
-        t2 = time.perf_counter()
+        if hasattr(self.learner, "sample_rewards"):
+            path, motion, notes = self._posterior_candidate()
+        else:
+            path = bellman_ford_path(self.model, self.learner.reward(self.rng))
+            t1 = time.perf_counter()
+            motion = self.follower.follow(self.model, path, self.rng)
+            notes = {"guidance_time": t1 - t0, "planning_time": time.perf_counter() - t1}
         candidate = Candidate(
             iteration=len(self.records) + 1,
             trajectory=motion.trajectory,
             segment_steps=motion.segment_steps,
             ee_positions=motion.ee_positions,
         )
-        self._pending = (candidate, path, motion, t1 - t0, t2 - t1)
+        self._pending = (candidate, path, motion, notes)
         return candidate
+
+    def _posterior_candidate(self) -> tuple[tuple[int, ...], Motion, dict]:
+        """Active choice under a posterior: paths ranked by their probability that every segment
+        is good; G_exp grown first when even the best is unlikely good; the motions of up to
+        cfg.tries paths planned until one is as likely good as its path promised (within
+        verify_ratio); the likeliest motion planned is the candidate."""
+        c, learner = self.cfg, self.learner
+        t0 = time.perf_counter()
+        ranked = ranked_paths(self.model, learner)
+        grown, t_grow = 0, 0.0
+        if (
+            self.grower is not None
+            and self.records
+            and self._growths < c.max_growths
+            and ranked[0].log_safe < np.log(max(c.grow_below, 1e-300))
+        ):
+            t1 = time.perf_counter()
+            result = self.grower.grow(self.model, learner, self.rng)
+            t_grow = time.perf_counter() - t1
+            self._growths += 1
+            if result is not None:
+                self.model, grown = result
+                learner.rebase(self.model)
+                ranked = ranked_paths(self.model, learner)
+        guidance = time.perf_counter() - t0 - t_grow
+        best, planned, t1 = None, 0, time.perf_counter()
+        for option in ranked[: c.tries]:
+            motion = self.follower.follow(self.model, option.path, self.rng)
+            planned += 1
+            log_safe = learner.motion_score(motion.trajectory, motion.segment_steps)
+            if best is None or log_safe + option.fixed > best[2] + best[3]:
+                best = (option.path, motion, log_safe, option.fixed)
+            if log_safe >= option.log_safe + np.log(c.verify_ratio):
+                break
+        assert best is not None
+        notes = {
+            "guidance_time": guidance,
+            "planning_time": time.perf_counter() - t1 + t_grow,
+            "planned": planned,
+            "grown": grown,
+            "log_safe": best[2],
+        }
+        return best[0], best[1], notes
 
     def tell(self, verdict: Accept | Critique) -> None:
         """Take the critic's verdict on the pending candidate (lines 7-11)."""
         if self._pending is None:
             raise RuntimeError("tell() needs a candidate from propose() first")
-        candidate, path, motion, t_guide, t_plan = self._pending
+        candidate, path, motion, notes = self._pending
         weights = self.learner.weights()
         t_learn, labels = 0.0, None
         if isinstance(verdict, Critique):
             verdict.check(candidate)
             labels = verdict.labels
             t0 = time.perf_counter()
-            self.learner.learn(self.model.edge_ids(path), np.array(labels), self.rng)
+            self.learner.learn(
+                self.model.edge_ids(path),
+                np.array(labels),
+                self.rng,
+                trajectory=motion.trajectory,
+                segment_steps=motion.segment_steps,
+            )
             t_learn = time.perf_counter() - t0
         elif not isinstance(verdict, Accept):
             raise TypeError(f"a verdict is Accept or Critique, got {type(verdict).__name__}")
@@ -225,9 +325,8 @@ class BlindEpisode:
                 labels=labels,
                 planner_status=motion.status,
                 targets_met=motion.targets_met,
-                guidance_time=t_guide,
-                planning_time=t_plan,
                 learning_time=t_learn,
+                **notes,
             )
         )
         if labels is None:

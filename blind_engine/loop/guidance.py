@@ -4,12 +4,43 @@ learned reward, and its translation into timed end-effector targets for the moti
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import bellman_ford
 
+from blind_engine.learning.likelihood import QSolver
 from blind_engine.task.model import TaskModel
+
+
+class PosteriorLearner(Protocol):
+    """A reward learner with posterior samples, whose paths are ranked by their probability that
+    every segment is good (BLIND under the segment likelihood)."""
+
+    def sample_rewards(self) -> np.ndarray:
+        """Edge rewards (S, E) under each posterior sample."""
+        ...
+
+    def path_scores(self, paths: list[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
+        """Per path: log P(every segment good) under the posterior, and its fixed reward."""
+        ...
+
+
+@dataclass(frozen=True)
+class RankedPath:
+    """A candidate guidance path with its posterior score."""
+
+    path: tuple[int, ...]
+    #: log P(every segment good) under the posterior
+    log_safe: float
+    #: fixed reward along it (lengths, switches, known-bad edges)
+    fixed: float
+
+    @property
+    def score(self) -> float:
+        """What the guidance maximises: log P(all good) plus the fixed reward."""
+        return self.log_safe + self.fixed
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +75,50 @@ def bellman_ford_path(model: TaskModel, reward: np.ndarray) -> tuple[int, ...]:
     while path[-1] != model.start:
         path.append(int(pred[path[-1]]))
     return tuple(reversed(path))
+
+
+def best_paths(model: TaskModel, rewards: np.ndarray) -> list[tuple[int, ...]]:
+    """The highest-reward start -> goal path under each row of rewards (S, E), by one batched
+    exact DP (the same optimum Bellman-Ford finds, Sec. V-C) and a greedy walk along argmax Q."""
+    solver = QSolver(model)
+    Q, _ = solver.solve(np.atleast_2d(rewards))
+    first = np.zeros(model.n_nodes, dtype=np.int64)
+    count = np.zeros(model.n_nodes, dtype=np.int64)
+    first[model.src] = solver.group_start
+    count[model.src] = solver.group_end - solver.group_start
+    width = int(count.max())
+    rows = np.arange(len(Q))
+    at = np.full(len(Q), model.start)
+    paths = [at]
+    while np.any(at != model.goal):
+        cols = first[at][:, None] + np.arange(width)[None]
+        valid = np.arange(width)[None] < count[at][:, None]
+        q = np.where(valid, Q[rows[:, None], np.minimum(cols, model.n_edges - 1)], -np.inf)
+        edge = cols[rows, np.argmax(q, axis=1)]
+        at = np.where(at == model.goal, at, model.dst[np.minimum(edge, model.n_edges - 1)])
+        paths.append(at)
+    stacked = np.stack(paths, axis=1)
+    return [_trim(row, model.goal) for row in stacked]
+
+
+def _trim(row: np.ndarray, goal: int) -> tuple[int, ...]:
+    """A node sequence up to its first arrival at the goal."""
+    end = int(np.argmax(row == goal))
+    return tuple(int(v) for v in row[: end + 1])
+
+
+def ranked_paths(model: TaskModel, learner: PosteriorLearner) -> list[RankedPath]:
+    """GuidanceSearch on the posterior: the best path of each posterior sample and of their mean
+    reward, ranked by their probability that every segment is good (plus their fixed reward);
+    ties go to the shorter fixed cost, then to the smaller node indices."""
+    rewards = learner.sample_rewards()
+    candidates = best_paths(model, np.vstack([rewards, rewards.mean(axis=0)]))
+    unique = sorted(set(candidates))
+    log_safe, fixed = learner.path_scores(unique)
+    ranked = [
+        RankedPath(p, float(s), float(f)) for p, s, f in zip(unique, log_safe, fixed, strict=True)
+    ]
+    return sorted(ranked, key=lambda r: (-round(r.score, 9), -round(r.fixed, 9), r.path))
 
 
 def pin_steps(times: np.ndarray, n_steps: int) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 from blind_engine.loop.episode import BlindCfg
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
+from blind_engine.task.cells import BodyCells, fit_cells
 from blind_engine.task.experience import ExperienceGraph, task_model
 from blind_engine.task.features import FeatureMap, make_features
 from blind_engine.task.grid import GridCfg, grid_task_model
@@ -29,8 +30,10 @@ def method_task_model(
         cfg.features,
         cfg.n_centres,
         cfg.length_weight,
+        cfg.switch_cost,
         problem.task.unknown_space_feature,
         grid if graph is None else None,
+        cfg.cells if graph is not None and cfg.likelihood == "segment" else None,
     )
 
     def features(points: np.ndarray) -> FeatureMap:
@@ -49,6 +52,7 @@ def method_task_model(
                 cfg.length_weight,
                 grid,
             )
+        cells = graph_cells(world, graph, cfg) if cfg.likelihood == "segment" else None
         return task_model(
             graph,
             problem.start,
@@ -57,6 +61,18 @@ def method_task_model(
             problem.goal_pose,
             features,
             cfg.length_weight,
+            cfg.switch_cost,
+            None if cells is None else cells.motions,
         )
 
     return world.cached(key, graph, build)
+
+
+def graph_cells(world: World, graph: ExperienceGraph, cfg: BlindCfg) -> BodyCells:
+    """The workspace cells of the segment likelihood over a graph's configurations, once per
+    world and graph (a grown graph keeps its first graph's cells)."""
+    return world.cached(
+        ("cells", id(graph), cfg.cells),
+        graph,
+        lambda: fit_cells(graph.configs, world.body_points, cfg.cells),
+    )

@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner, RewardLearner
+from blind_engine.learning.segments import SegmentLearner
 from blind_engine.loop.critique import Accept, Candidate, Critic
 from blind_engine.loop.episode import (
     BlindEpisode,
@@ -32,10 +33,12 @@ from blind_engine.methods.cartesian import CartesianPlanner
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
 from blind_engine.methods.followers import GuidedFollower
-from blind_engine.methods.models import method_task_model
+from blind_engine.methods.growth import ExperienceGrower
+from blind_engine.methods.models import graph_cells, method_task_model
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
 from blind_engine.task.experience import NoExperienceError
+from blind_engine.task.features import make_features
 from blind_engine.trajopt.solver import random_initial_trajectory
 
 METHOD_NAMES: tuple[str, ...] = (
@@ -130,13 +133,24 @@ class LoopMethod:
                 world.kinematics, world.frames, world.field, self.cfg.cartesian
             )
         learner: RewardLearner
-        if self.learner == "birl":
+        grower = None
+        if self.learner == "birl" and c.likelihood == "segment" and graph is not None:
+            cells = graph_cells(world, graph, c)
+            learner = SegmentLearner(model, cells, c.safety, c.bad_edge_penalty)
+            if c.grow_below > 0 and self.motion == "guided":
+                unknown = problem.task.unknown_space_feature
+                features = make_features(
+                    c.features, problem.grid, model.positions, c.n_centres, unknown
+                )
+                grower = ExperienceGrower(world, problem, graph, self.cfg, features, cells)
+        elif self.learner == "birl":
             learner = BirlLearner(model, c.birl, c.estimate, c.bad_edge_penalty)
         elif self.learner == "penalty":
             learner = PenaltyLearner(model, c.penalty)
         else:
             learner = RandomLearner(model, c.birl.bound)
-        return BlindEpisode(model, follower, learner, c, rng, self.name).run(critic)
+        episode = BlindEpisode(model, follower, learner, c, rng, self.name, grower)
+        return episode.run(critic)
 
 
 @dataclass(frozen=True)

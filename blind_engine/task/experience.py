@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from blind_engine.task.features import FeatureMap
 from blind_engine.task.model import TaskModel
@@ -21,6 +22,9 @@ TrajectoryPlanner = Callable[[int, np.random.Generator], np.ndarray | None]
 
 #: forward kinematics of the end effector: configs (n, 8) -> positions (n, 3), rotations (n, 3, 3)
 EePoses = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: workspace-cell activations (E, K) of straight joint-space motions from (E, 8) to (E, 8)
+EdgeCells = Callable[[np.ndarray, np.ndarray], sp.csr_matrix]
 
 
 @dataclass(frozen=True)
@@ -130,9 +134,14 @@ def build_experience_graph(
             found.append(np.asarray(trajectory, dtype=float))
     if not found:
         raise NoExperienceError(f"no trajectory of G_exp was found in {attempts} attempts")
+    return graph_of(np.stack(found), ee_poses, cfg.waypoints)
+
+
+def graph_of(trajectories: np.ndarray, ee_poses: EePoses, waypoints: int) -> ExperienceGraph:
+    """G_exp of trajectories (M, T+1, 8), each cut into `waypoints` interior waypoints."""
     times, configs, ids = [], [], []
-    for j, trajectory in enumerate(found):
-        t, q = discretise(trajectory, cfg.waypoints)
+    for j, trajectory in enumerate(trajectories):
+        t, q = discretise(trajectory, waypoints)
         times.append(t)
         configs.append(q)
         ids.append(np.full(len(t), j))
@@ -144,8 +153,14 @@ def build_experience_graph(
         trajectory_ids=np.concatenate(ids),
         positions=np.asarray(positions, dtype=float),
         rotations=np.asarray(rotations, dtype=float),
-        trajectories=np.stack(found),
+        trajectories=np.asarray(trajectories, dtype=float),
     )
+
+
+def grown(graph: ExperienceGraph, trajectories: np.ndarray, ee_poses: EePoses) -> ExperienceGraph:
+    """G_exp with more trajectories (R, T+1, 8), cut like its own; its nodes keep their indices."""
+    waypoints = int(np.sum(graph.trajectory_ids == 0))
+    return graph_of(np.concatenate([graph.trajectories, trajectories]), ee_poses, waypoints)
 
 
 def experience_edges(
@@ -178,11 +193,14 @@ def task_model(
     goal_pose: np.ndarray,
     make_features: Callable[[np.ndarray], FeatureMap],
     length_weight: float,
+    switch_cost: float = 0.0,
+    edge_cells: EdgeCells | None = None,
 ) -> TaskModel:
     """CreateTaskModel (Algorithm 1, line 3): G_exp plus the problem's start and goal.
 
     start_pose and goal_pose are the end effector's (4, 4) poses there; make_features fits a
-    feature set to the nodes' end-effector positions (n, 3).
+    feature set to the nodes' end-effector positions (n, 3); edge_cells, if given, gives the
+    workspace-cell activations of each edge's joint-space motion (the segment likelihood's).
     """
     N = len(graph.configs)
     s, g = N, N + 1
@@ -206,4 +224,7 @@ def task_model(
         length_weight=length_weight,
         start=s,
         goal=g,
+        trajectory_ids=ids,
+        switch_cost=switch_cost,
+        cells=None if edge_cells is None else edge_cells(configs[src], configs[dst]),
     )

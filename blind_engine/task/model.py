@@ -10,6 +10,7 @@ import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from blind_engine.task.features import linear_reward
 
@@ -46,6 +47,19 @@ class TaskModel:
     start: int
     #: index of the goal node
     goal: int
+    #: source trajectory of each node of G_exp, shape (n,), -1 for the start, the goal and grid
+    #: cells; None: no node belongs to a trajectory
+    trajectory_ids: np.ndarray | None = None
+    #: fixed reward subtracted per edge between two trajectories' waypoints (a switch)
+    switch_cost: float = 0.0
+    #: activations of the workspace cells by each edge's motion (`blind_engine.task.cells`),
+    #: shape (E, K), or None (only the segment likelihood needs them)
+    cells: sp.csr_matrix | None = None
+    #: whether each edge switches trajectory, shape (E,) (derived)
+    switches: np.ndarray = field(init=False, repr=False)
+    #: src * n + dst of the edges, sorted, and the edge index of each (derived, for lookups)
+    edge_keys: np.ndarray = field(init=False, repr=False)
+    edge_order: np.ndarray = field(init=False, repr=False)
     #: longest edge count from each node to the goal, shape (n,) (derived)
     height: np.ndarray = field(init=False, repr=False)
     #: end of each height's edge slice, shape (max height,) (derived)
@@ -63,10 +77,23 @@ class TaskModel:
         pairs = self.src.astype(np.int64) * n + self.dst
         if len(np.unique(pairs)) != E:
             raise ValueError("edges must be unique (src, dst) pairs")
+        if self.cells is not None and self.cells.shape[0] != E:
+            raise ValueError(f"{E} edges need cells with {E} rows, got {self.cells.shape}")
         height = _heights(n, self.src, self.dst, self.goal)
         order = np.lexsort((self.src, height[self.src]))
         for name in ("src", "dst", "features", "edge_length"):
             object.__setattr__(self, name, np.asarray(getattr(self, name))[order])
+        if self.cells is not None:
+            object.__setattr__(self, "cells", sp.csr_matrix(self.cells)[order])
+        ids = self.trajectory_ids
+        switches = np.zeros(E)
+        if ids is not None:
+            a, b = ids[self.src], ids[self.dst]
+            switches = ((a >= 0) & (b >= 0) & (a != b)).astype(float)
+        object.__setattr__(self, "switches", switches)
+        keys = self.src.astype(np.int64) * n + self.dst
+        object.__setattr__(self, "edge_order", np.argsort(keys))
+        object.__setattr__(self, "edge_keys", keys[self.edge_order])
         object.__setattr__(self, "height", height)
         h = height[self.src]
         object.__setattr__(
@@ -84,8 +111,16 @@ class TaskModel:
         return len(self.src)
 
     def reward(self, weights: np.ndarray) -> np.ndarray:
-        """Edge rewards (E,): w . phi(s, a) minus length_weight times the edge's length."""
-        return linear_reward(weights, self.features) - self.length_weight * self.edge_length
+        """Edge rewards (E,): w . phi(s, a) minus the fixed costs (`fixed_reward`)."""
+        linear = linear_reward(weights, self.features) - self.length_weight * self.edge_length
+        return linear - self.switch_cost * self.switches
+
+    @property
+    def fixed_reward(self) -> np.ndarray:
+        """The reward every edge has whatever is learned (E,): minus length_weight per unit of its
+        length and switch_cost if it switches trajectory, so that among paths a learner cannot
+        tell apart the short ones that stay on one planned trajectory win."""
+        return -self.length_weight * self.edge_length - self.switch_cost * self.switches
 
     def height_slices(self) -> list[slice]:
         """Edge slices by source height 1, 2, ...: each depends only on earlier ones in DP."""
@@ -94,13 +129,19 @@ class TaskModel:
 
     def edge_ids(self, path: tuple[int, ...]) -> np.ndarray:
         """Indices of the edges along a node path."""
-        lookup = {
-            (int(s), int(d)): e for e, (s, d) in enumerate(zip(self.src, self.dst, strict=True))
-        }
-        try:
-            return np.array([lookup[(a, b)] for a, b in itertools.pairwise(path)])
-        except KeyError as err:
-            raise ValueError(f"path {path} uses the missing edge {err.args[0]}") from None
+        nodes = np.asarray(path, dtype=np.int64)
+        return self.edge_index(nodes[:-1], nodes[1:])
+
+    def edge_index(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """Indices of the edges src -> dst (arrays of node ids); ValueError if one is missing."""
+        src, dst = np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64)
+        keys = src * self.n_nodes + dst
+        at = np.minimum(np.searchsorted(self.edge_keys, keys), self.n_edges - 1)
+        found = self.edge_keys[at] == keys
+        if not np.all(found):
+            a, b = int(src[~found][0]), int(dst[~found][0])
+            raise ValueError(f"the task model has no edge {(a, b)}")
+        return self.edge_order[at]
 
 
 def _heights(n: int, src: np.ndarray, dst: np.ndarray, goal: int) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 
 from blind_engine.learning.likelihood import QSolver
 from blind_engine.map.occupancy import OccupancyGrid
+from blind_engine.task.cells import BodyCells, CellCfg, fit_cells
 from blind_engine.task.experience import (
     ExperienceCfg,
     ExperienceGraph,
@@ -49,7 +50,24 @@ def free_grid() -> OccupancyGrid:
     return OccupancyGrid(np.zeros(3), 0.1, np.zeros((20, 20, 20), dtype=np.uint8))
 
 
-def make_model(graph: ExperienceGraph, start: np.ndarray, goal: np.ndarray) -> TaskModel:
+def toy_body(qs: np.ndarray) -> np.ndarray:
+    """Body points (n, 2, 3) of the toy arm: its end effector and a point halfway to the base."""
+    ee = toy_ee(qs)[0]
+    return np.stack([ee, 0.5 * (ee + np.array([0.8, 0.0, 0.8]))], axis=1)
+
+
+def toy_cells(graph: ExperienceGraph) -> BodyCells:
+    """Workspace cells over the toy graph's body points."""
+    return fit_cells(graph.configs, toy_body, CellCfg(spacing=0.1, margin=0.2))
+
+
+def make_model(
+    graph: ExperienceGraph,
+    start: np.ndarray,
+    goal: np.ndarray,
+    cells: BodyCells | None = None,
+    switch_cost: float = 0.0,
+) -> TaskModel:
     pose = np.eye(4)
     start_pose, goal_pose = pose.copy(), pose.copy()
     start_pose[:3, 3], goal_pose[:3, 3] = toy_ee(start)[0][0], toy_ee(goal)[0][0]
@@ -61,6 +79,8 @@ def make_model(graph: ExperienceGraph, start: np.ndarray, goal: np.ndarray) -> T
         goal_pose,
         lambda p: make_features("rbf", free_grid(), p),
         length_weight=0.05,
+        switch_cost=switch_cost,
+        edge_cells=None if cells is None else cells.motions,
     )
 
 

@@ -9,11 +9,13 @@ import pytest
 
 from blind_engine.learning.birl import BirlCfg
 from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner
+from blind_engine.learning.safety import SafetyCfg
+from blind_engine.learning.segments import SegmentLearner
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.loop.episode import BlindCfg, BlindEpisode, Motion, path_length
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.model import TaskModel
-from tests.blind_engine.task_models import make_graph, make_model, toy_ee
+from tests.blind_engine.task_models import make_graph, make_model, toy_cells, toy_ee
 
 STEPS_PER_EDGE = 4
 
@@ -48,7 +50,13 @@ class BoxCritic:
 
 def problem() -> TaskModel:
     graph = make_graph(4, ExperienceCfg(waypoints=6), n_trajectories=7)
-    return make_model(graph, np.full(8, -0.5), np.full(8, 0.5))
+    return make_model(graph, np.full(8, -0.5), np.full(8, 0.5), toy_cells(graph))
+
+
+def segment_learner(model: TaskModel) -> SegmentLearner:
+    """BLIND's learner under the segment likelihood on the toy model's cells."""
+    graph = make_graph(4, ExperienceCfg(waypoints=6), n_trajectories=7)
+    return SegmentLearner(model, toy_cells(graph), SafetyCfg(), bad_edge_penalty=100.0)
 
 
 def first_path_box(model: TaskModel) -> tuple[np.ndarray, np.ndarray]:
@@ -60,15 +68,16 @@ def first_path_box(model: TaskModel) -> tuple[np.ndarray, np.ndarray]:
     return mid - 0.06, mid + 0.06
 
 
-@pytest.mark.parametrize("learner_name", ["birl", "penalty"])
+@pytest.mark.parametrize("learner_name", ["birl", "penalty", "segment"])
 def test_loop_learns_to_avoid_the_box_and_is_accepted(learner_name: str) -> None:
     model = problem()
     lower, upper = first_path_box(model)
-    learner = (
-        BirlLearner(model, BirlCfg(chain_length=1000, burn_in=200))
-        if learner_name == "birl"
-        else PenaltyLearner(model, 1.0)
-    )
+    learners = {
+        "birl": lambda: BirlLearner(model, BirlCfg(chain_length=1000, burn_in=200)),
+        "penalty": lambda: PenaltyLearner(model, 1.0),
+        "segment": lambda: segment_learner(model),
+    }
+    learner = learners[learner_name]()
     critic = BoxCritic(lower, upper)
     cfg = BlindCfg(budget=20)
     result = BlindEpisode(model, NodeInterpolation(), learner, cfg, np.random.default_rng(1)).run(
@@ -85,6 +94,7 @@ def test_loop_learns_to_avoid_the_box_and_is_accepted(learner_name: str) -> None
     assert not inside.any()
     if learner_name == "birl":
         assert result.records[1].weights is not None and np.any(result.records[1].weights != 0)
+    if learner_name != "penalty":
         assert result.records[0].learning_time > 0
 
 
@@ -137,11 +147,16 @@ class DeadEndCritic:
         return Accept() if all(labels) else Critique(labels)
 
 
-def test_blind_leaves_a_dead_end_and_never_repeats_a_bad_edge() -> None:
+@pytest.mark.parametrize("likelihood", ["paper", "segment"])
+def test_blind_leaves_a_dead_end_and_never_repeats_a_bad_edge(likelihood: str) -> None:
     model = problem()
     cfg = BlindCfg(budget=20, birl=BirlCfg(chain_length=400, burn_in=100))
     follower = RecordingInterpolation()
-    learner = BirlLearner(model, cfg.birl, bad_edge_penalty=cfg.bad_edge_penalty)
+    learner = (
+        BirlLearner(model, cfg.birl, bad_edge_penalty=cfg.bad_edge_penalty)
+        if likelihood == "paper"
+        else segment_learner(model)
+    )
     episode = BlindEpisode(model, follower, learner, cfg, np.random.default_rng(3))
     result = episode.run(DeadEndCritic(follower))
     repeats, bad_edges = 0, set()

@@ -1,0 +1,135 @@
+"""BLIND's reward learner under the segment likelihood (`blind_engine.learning.safety`).
+
+Every labelled segment enters with the cell activations of the motion the critic saw (not of
+the guidance edge it was meant to follow), so a segment that Guided TrajOpt bent elsewhere
+teaches about where it went. Guidance then ranks paths of the task model by their posterior
+probability that every segment is good, estimated from the posterior samples
+(`blind_engine.loop.guidance.ranked_paths`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from blind_engine.learning.safety import SafetyCfg, SafetyPosterior, calibrate_occupancy
+from blind_engine.task.cells import BodyCells, resample
+from blind_engine.task.model import TaskModel
+
+
+class SegmentLearner:
+    """Posterior over cell occupancy from all critiques so far; rewards are log P(segment good).
+
+    Besides the posterior, each bad label costs its guidance edge bad_edge_penalty (in the same
+    log-probability units, never cancelled by good labels), so a path known bad is not proposed
+    again while another one scores as well.
+    """
+
+    def __init__(
+        self, model: TaskModel, cells: BodyCells, cfg: SafetyCfg, bad_edge_penalty: float
+    ) -> None:
+        if model.cells is None:
+            raise ValueError("the segment likelihood needs a task model with cell activations")
+        self.model, self.body, self.cfg, self.penalty = model, cells, cfg, bad_edge_penalty
+        self._bad = np.zeros(model.n_edges)
+        occupied = calibrate_occupancy(own_paths(model), cfg)
+        self.posterior = SafetyPosterior(cells.n_features, occupied, cfg)
+
+    def reward(self, rng: np.random.Generator) -> np.ndarray:
+        """Edge rewards (E,): the posterior's mean log P(good) plus the fixed costs."""
+        return self.sample_rewards().mean(axis=0)
+
+    def weights(self) -> None:
+        """The cells are too many to record per iteration (see `blamed`)."""
+        return None
+
+    def learn(
+        self,
+        edges: np.ndarray,
+        good: np.ndarray,
+        rng: np.random.Generator,
+        trajectory: np.ndarray | None = None,
+        segment_steps: tuple[tuple[int, int], ...] = (),
+    ) -> None:
+        """Add the labels of the candidate's segments (its trajectory (T+1, 8) cut at
+        segment_steps, one per guidance edge) and update the posterior."""
+        if trajectory is None:
+            raise ValueError("the segment likelihood learns from the candidate's trajectory")
+        good = np.asarray(good, dtype=bool)
+        self.posterior.add(self.segment_cells(trajectory, segment_steps), good)
+        np.add.at(self._bad, np.asarray(edges)[~good], 1.0)
+        self.posterior.update(rng)
+
+    @property
+    def blamed(self) -> int:
+        """Cells the posterior samples (touched by a bad segment)."""
+        return len(self.posterior.blamed)
+
+    def segment_cells(
+        self, trajectory: np.ndarray, segment_steps: tuple[tuple[int, int], ...]
+    ) -> sp.csr_matrix:
+        """Cell activations (segments, K) of a trajectory's segments."""
+        return self.body.along(resample(trajectory, segment_steps, self.body.cfg.samples))
+
+    def fixed(self) -> np.ndarray:
+        """What every posterior sample adds to each edge (E,): fixed costs and bad-label costs."""
+        return self.model.fixed_reward - self.penalty * self._bad
+
+    def sample_rewards(self) -> np.ndarray:
+        """Edge rewards (S, E) under each posterior sample (log P(good) plus `fixed`)."""
+        return self.posterior.sample_log_safe(self.model.cells) + self.fixed()[None]
+
+    def path_scores(self, paths: list[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
+        """Per path: log P(every segment good) under the posterior, and its fixed reward."""
+        rows, cols = [], []
+        for p, path in enumerate(paths):
+            edges = self.model.edge_ids(path)
+            rows.append(np.full(len(edges), p))
+            cols.append(edges)
+        pick = sp.csr_matrix(
+            (np.ones(sum(map(len, cols))), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(len(paths), self.model.n_edges),
+        )
+        return self.posterior.log_safe(pick @ self.model.cells), pick @ self.fixed()
+
+    def motion_score(
+        self, trajectory: np.ndarray, segment_steps: tuple[tuple[int, int], ...]
+    ) -> float:
+        """log P(every segment good) of a motion as it was planned."""
+        cells = self.segment_cells(trajectory, segment_steps)
+        return float(self.posterior.log_safe(sp.csr_matrix(cells.sum(axis=0)))[0])
+
+    def point_scores(self, points: np.ndarray) -> np.ndarray:
+        """log P(good) (n,) of a body point resting at each of points (n, 3): where the posterior
+        expects hidden obstacles."""
+        cells = self.body.activate(np.asarray(points, dtype=float)[:, None, :])
+        return self.posterior.log_safe(cells)
+
+    def rebase(self, model: TaskModel) -> None:
+        """Carry the learned state over to a grown task model (the old one's graph nodes keep
+        their indices; start and goal move to the new model's)."""
+        old = self.model
+        if model.cells is None:
+            raise ValueError("the segment likelihood needs a task model with cell activations")
+        nodes = np.arange(old.n_nodes)
+        nodes[old.start], nodes[old.goal] = model.start, model.goal
+        bad = np.zeros(model.n_edges)
+        labelled = np.flatnonzero(self._bad)
+        if len(labelled):
+            moved = model.edge_index(nodes[old.src[labelled]], nodes[old.dst[labelled]])
+            bad[moved] = self._bad[labelled]
+        self.model, self._bad = model, bad
+
+
+def own_paths(model: TaskModel) -> sp.csr_matrix:
+    """Summed cell activations (M, K) of each G_exp trajectory's own path: start, its
+    waypoints in time order, goal."""
+    ids = model.trajectory_ids
+    rows = []
+    for j in np.unique(ids[ids >= 0]):
+        nodes = np.flatnonzero(ids == j)
+        nodes = nodes[np.argsort(model.times[nodes])]
+        rows.append(
+            np.asarray(model.cells[model.edge_ids((model.start, *nodes, model.goal))].sum(0))
+        )
+    return sp.csr_matrix(np.vstack(rows))

@@ -1,0 +1,113 @@
+"""The segment likelihood: critiques move the probability of the critiqued region the right
+way, the posterior does not depend on the sampler's seed, and guidance follows it."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from blind_engine.learning.safety import (
+    SafetyCfg,
+    SafetyPosterior,
+    calibrate_occupancy,
+    log1mexp,
+)
+from blind_engine.learning.segments import SegmentLearner, own_paths
+from blind_engine.loop.guidance import best_paths, ranked_paths
+from blind_engine.task.cells import CellCfg, fit_cells
+from blind_engine.task.experience import ExperienceCfg
+from tests.blind_engine.task_models import dp_path, make_graph, make_model, toy_cells
+
+
+def line_body(qs: np.ndarray) -> np.ndarray:
+    return np.asarray(qs)[:, None, :3]
+
+
+CELLS = fit_cells(np.array([[0.0, 0, 0], [1.0, 1, 1]]), line_body, CellCfg(spacing=0.1, margin=0))
+
+
+def across(y: float, z: float = 0.5) -> sp.csr_matrix:
+    """Activations of a motion along x at height z and offset y."""
+    return CELLS.motions(np.array([[0.1, y, z]]), np.array([[0.9, y, z]]))
+
+
+def test_log1mexp_is_accurate_near_zero_and_far_below() -> None:
+    x = np.array([-1e-8, -0.1, -0.69, -0.7, -5.0, -50.0])
+    got = log1mexp(x)
+    np.testing.assert_allclose(got[:5], np.log(-np.expm1(x[:5])), rtol=1e-12)
+    assert got[5] == pytest.approx(-np.exp(-50.0), rel=1e-12), "log(1 - e^x) ~ -e^x far below"
+    assert log1mexp(np.array([0.0]))[0] == -np.inf
+
+
+def test_a_bad_critique_lowers_the_critiqued_region_only_and_good_ones_raise_theirs() -> None:
+    post = SafetyPosterior(CELLS.n_features, occupied=0.02, cfg=SafetyCfg())
+    prior = post.log_safe(sp.vstack([across(0.2), across(0.8)]).tocsr())
+    post.add(across(0.2), np.array([False]))
+    post.add(across(0.8), np.array([True]))
+    post.update(np.random.default_rng(0))
+    after = post.log_safe(sp.vstack([across(0.2), across(0.8), across(0.5)]).tocsr())
+    assert after[0] < prior[0] - 1.0, "the bad motion's region became less likely safe"
+    assert after[1] > prior[1], "the good motion's region became more likely safe"
+    assert np.exp(after[0]) < 0.5 < np.exp(after[1])
+    assert after[2] > after[0] + 0.5, "a motion 0.3 m away keeps most of its prior probability"
+
+
+def test_the_prior_rate_makes_the_best_candidate_as_likely_good_as_asked() -> None:
+    totals = sp.vstack([across(0.2), across(0.5, 0.9)]).tocsr()
+    cfg = SafetyCfg(prior_success=0.4)
+    post = SafetyPosterior(CELLS.n_features, calibrate_occupancy(totals, cfg), cfg)
+    assert np.exp(post.log_safe(totals).max()) == pytest.approx(0.4, rel=1e-3)
+
+
+def toy_learner(seed: int, chains: int = 16) -> tuple[SegmentLearner, object]:
+    graph = make_graph(4, ExperienceCfg(waypoints=6), n_trajectories=7)
+    cells = toy_cells(graph)
+    model = make_model(graph, np.full(8, -0.5), np.full(8, 0.5), cells)
+    learner = SegmentLearner(model, cells, SafetyCfg(chains=chains), bad_edge_penalty=100.0)
+    return learner, model
+
+
+def test_batched_best_paths_are_the_dp_optimum_of_each_reward() -> None:
+    _, model = toy_learner(0)
+    rewards = np.random.default_rng(3).normal(size=(6, model.n_edges))
+    assert best_paths(model, rewards) == [dp_path(model, r) for r in rewards]
+
+
+def critique_first_path(learner: SegmentLearner, model) -> tuple[tuple[int, ...], np.ndarray]:
+    """Label the middle segments of the first path bad, as a hidden obstacle there would."""
+    path = ranked_paths(model, learner)[0].path
+    configs = model.configs[list(path)]
+    steps = 4
+    s = np.linspace(0, 1, steps + 1)[:-1, None]
+    trajectory = np.vstack(
+        [*(a + s * (b - a) for a, b in itertools.pairwise(configs)), configs[-1:]]
+    )
+    segments = tuple((k * steps, (k + 1) * steps) for k in range(len(path) - 1))
+    good = np.ones(len(path) - 1, dtype=bool)
+    good[3:5] = False
+    return path, (trajectory, segments, good)
+
+
+def test_same_critiques_give_the_same_next_path_whatever_the_seed() -> None:
+    nexts = []
+    for seed in range(5):
+        learner, model = toy_learner(0)
+        path, (trajectory, segments, good) = critique_first_path(learner, model)
+        rng = np.random.default_rng(seed)
+        learner.learn(model.edge_ids(path), good, rng, trajectory, segments)
+        nexts.append(ranked_paths(model, learner)[0].path)
+    assert nexts.count(max(set(nexts), key=nexts.count)) >= 4, nexts
+    bad_edges = set(model.edge_ids(path)[~good])
+    assert not bad_edges & set(model.edge_ids(nexts[0])), "a segment told bad is not repeated"
+
+
+def test_own_paths_follow_each_trajectory_from_start_to_goal() -> None:
+    learner, model = toy_learner(0)
+    totals = own_paths(model)
+    assert totals.shape == (7, learner.body.n_features)
+    path = ranked_paths(model, learner)[0].path
+    assert totals.max() > 1.0, "a trajectory's segments add up their activations"
+    assert len(path) == 8
