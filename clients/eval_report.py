@@ -79,9 +79,12 @@ def episode_effort(record: Record) -> float | None:
 
 
 def summarise(records: Sequence[Record]) -> dict[str, dict[str, dict[str, float | int | None]]]:
-    """`{task: {method: {"episodes", "teaching_effort", "success_rate", "path_length"}}}`.
+    """`{task: {method: {"episodes", "teaching_effort", "success_rate", "path_length",
+    "targets_met"}}}`.
 
-    Path length is the mean joint-space length of approved trajectories (None when none was).
+    Path length is the mean joint-space length of approved trajectories (None when none was);
+    targets_met is the share of the candidates shown that met every guidance target (None for a
+    method without targets).
     """
     groups: dict[str, dict[str, list[Record]]] = {}
     for rec in sorted(records, key=lambda r: (r["task"], r["method"], r["variation"], r["run"])):
@@ -96,6 +99,14 @@ def summarise(records: Sequence[Record]) -> dict[str, dict[str, dict[str, float 
                 "teaching_effort": _mean(efforts),
                 "success_rate": float(np.mean([bool(r["success"]) for r in recs])),
                 "path_length": _mean([float(r["path_length"]) for r in recs if r["success"]]),
+                "targets_met": _mean(
+                    [
+                        float(all(it["targets_met"]))
+                        for r in recs
+                        for it in r.get("iterations", ())
+                        if it.get("targets_met")
+                    ]
+                ),
             }
     return out
 
@@ -112,9 +123,10 @@ def render_table(
     tasks: Sequence[str],
     notes: Sequence[str],
 ) -> str:
-    """A markdown table in the paper's layout: effort, success and path length per task."""
+    """A markdown table in the paper's layout: effort, success and path length per task, and
+    how faithfully the candidates followed their guidance."""
     metrics = (("teaching_effort", "Teaching effort", 2, 0), ("success_rate", "Success rate", 2, 1))
-    metrics += (("path_length", "Path length (rad)", 2, 2),)
+    metrics += (("path_length", "Path length (rad)", 2, 2), ("targets_met", "Targets met", 2, None))
     header = ["", *(f"{name} {task.title()}" for _, name, _, _ in metrics for task in tasks)]
     lines = [f"# {title}", "", "| " + " | ".join(header) + " |"]
     lines.append("|" + "---|" * len(header))
@@ -126,7 +138,7 @@ def render_table(
             for task in tasks:
                 stats = summary.get(task, {}).get(method)
                 paper = PAPER.get(task, {}).get(method)
-                ref = None if paper is None else paper[column]
+                ref = None if paper is None or column is None else paper[column]
                 if stats is None:
                     cells.append("–" if ref is None else f"– ({ref:.{digits}f})")
                 else:
@@ -147,7 +159,8 @@ def table_notes(
         "Teaching effort: candidates shown until approval; a failed episode is counted at the "
         f"query budget ({', '.join(map(str, budgets))}). Success rate: share of episodes whose "
         "trajectory the oracle approved (TRAJOPT: whose one trajectory is safe). Path length: "
-        "mean joint-space length of approved trajectories.",
+        "mean joint-space length of approved trajectories. Targets met: share of the candidates "
+        "shown whose motion met every guidance target (the paper reports none).",
         f"Episodes per cell: {', '.join(map(str, episodes))}. Features: {', '.join(features)}. "
         f"Experience graphs: {'; '.join(GRAPH_PROTOCOL_NOTES[p] for p in protocols)}. "
         "The paper's figures are in parentheses.",
@@ -199,7 +212,7 @@ def write_csvs(records: Sequence[Record], summary: Mapping[str, Any], out: Path)
         writer.writerow(
             [
                 *("task", "method", "episodes", "teaching_effort", "success_rate"),
-                *("path_length", "median_episode_s", "median_iteration_s"),
+                *("path_length", "targets_met", "median_episode_s", "median_iteration_s"),
             ]
         )
         for task, by_method in summary.items():

@@ -105,6 +105,16 @@ class SegmentLearner:
         cells = self.body.activate(np.asarray(points, dtype=float)[:, None, :])
         return self.posterior.log_safe(cells)
 
+    def likely_occupied(self, threshold: float) -> np.ndarray:
+        """Centres (n, 3) of the cells occupied in at least `threshold` of the posterior, i.e.
+        where the critiques say a hidden obstacle probably is."""
+        post = self.posterior
+        blamed = (
+            post.blamed[(post.samples < 0).mean(axis=0) >= threshold] if len(post.blamed) else []
+        )
+        others = np.flatnonzero(post.occupancy() >= threshold)
+        return self.body.centres()[np.union1d(blamed, others).astype(np.int64)]
+
     def rebase(self, model: TaskModel) -> None:
         """Carry the learned state over to a grown task model (the old one's graph nodes keep
         their indices; start and goal move to the new model's)."""

@@ -12,13 +12,12 @@ from blind_engine.trajopt.poses import PoseTarget
 from blind_engine.trajopt.solver import random_initial_trajectory
 
 
-def via_box(problem: Problem, cfg: MethodCfg) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper corner (3,) of the box G_exp's via points are drawn in: around the start
-    and goal gripper positions widened by via_margin, from the higher of the two up if
-    via_above."""
+def via_box(problem: Problem, margin: float, above: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corner (3,) of the box via points are drawn in: around the start and
+    goal gripper positions widened by margin, from the higher of the two up if above."""
     ends = np.vstack([problem.start_pose[:3, 3], problem.goal_pose[:3, 3]])
-    lower, upper = ends.min(axis=0) - cfg.via_margin, ends.max(axis=0) + cfg.via_margin
-    lower[2] = ends[:, 2].max() if cfg.via_above else ends[:, 2].min() - cfg.via_margin
+    lower, upper = ends.min(axis=0) - margin, ends.max(axis=0) + margin
+    lower[2] = ends[:, 2].max() if above else ends[:, 2].min() - margin
     return lower, upper
 
 
@@ -41,7 +40,7 @@ def plan_experience(
     """
     robot = world.robot
     goal_pose = problem.goal_pose
-    lower, upper = via_box(problem, cfg)
+    lower, upper = via_box(problem, cfg.via_margin, cfg.via_above)
     noise = np.full(robot.dof, cfg.start_noise)
     noise[0] = cfg.torso_noise
     n = cfg.trajopt.n_steps

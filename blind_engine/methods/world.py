@@ -47,7 +47,7 @@ class World:
     """
 
     def __init__(self, geometry: RobotGeometry, grid: OccupancyGrid, cfg: TrajOptCfg) -> None:
-        self.robot, self.grid = geometry.robot, grid
+        self.geometry, self.robot, self.grid = geometry, geometry.robot, grid
         self.field = DistanceField(grid)
         #: plain TrajOpt when solved without targets
         self.planner = GuidedTrajOpt(geometry, self.field, cfg)

@@ -90,6 +90,7 @@ def test_failures_count_at_the_budget_and_lengths_only_of_approved() -> None:
         "teaching_effort": 11.0,
         "success_rate": 0.5,
         "path_length": 10.0,
+        "targets_met": None,
     }
     assert summary["box"]["trajopt"]["teaching_effort"] is None
     assert summary["box"]["trajopt"]["path_length"] == 5.0
@@ -177,6 +178,7 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
         "teaching_effort",
         "success_rate",
         "path_length",
+        "targets_met",
     }
     assert "| Graph (BLIND) |" in (out / "table1.md").read_text()
     assert "| TRAJOPT | n/a |" in (out / "table2.md").read_text()
