@@ -57,8 +57,11 @@ class BlindCfg:
     #: is silent): a bad segment is known unsafe, and a node whose every way on was labelled bad
     #: gets a low value, so the search leaves such dead ends instead of repeating the path
     bad_edge_penalty: float = 100.0
-    #: weight of the guidance targets' orientation in Guided TrajOpt; 0 constrains position only
-    orientation_weight: float = 0.0
+    #: weight of the guidance targets' orientation in Guided TrajOpt, relative to position (rad
+    #: against m); 0 constrains position only. With 1, Box motions pass within ~0.03 rad of the
+    #: guidance nodes' configurations, with 0 up to 0.4 rad away (so a segment's label would be
+    #: about a motion the graph never held)
+    orientation_weight: float = 1.0
     #: BLIND's critique likelihood, one of LIKELIHOODS
     likelihood: str = "paper"
     #: prior and sampler of the segment likelihood
