@@ -49,8 +49,10 @@ class BlindCfg:
     #: reward per unit edge length subtracted in every method (ties go to short paths)
     length_weight: float = 0.05
     #: reward subtracted per switch between two trajectories of G_exp in every method: a path
-    #: that hops between trajectories asks Guided TrajOpt for motions nobody planned
-    switch_cost: float = 0.0
+    #: that hops between trajectories asks Guided TrajOpt for motions nobody planned (of the
+    #: paper-likelihood BLIND's Box candidates, those with 4 or more switches were approved 5.5%
+    #: of the time, PBLIND's with 0-1 switches 29%)
+    switch_cost: float = 0.5
     #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
     penalty: float = 1.0
     #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
