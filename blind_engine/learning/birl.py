@@ -56,6 +56,8 @@ class BirlResult:
     samples: np.ndarray
     #: share of proposals accepted
     acceptance_rate: float
+    #: each chain's last state, shape (chains, k) (where the next run's chains resume)
+    final: np.ndarray
 
 
 def policy_walk(
@@ -111,4 +113,5 @@ def policy_walk(
         map=best_m[np.argmax(best_lp)] * cfg.step,
         samples=samples_arr,
         acceptance_rate=accepted / (L * C),
+        final=m * cfg.step,
     )

@@ -38,8 +38,9 @@ class RewardLearner(Protocol):
 class BirlLearner:
     """BLIND's learner: PolicyWalk over all critiques so far, warm-started at the last MAP.
 
-    The guidance reward is w . phi at the BIRL estimate minus bad_edge_penalty on every edge
-    labelled bad more often than good (BlindCfg.bad_edge_penalty); the likelihood is the paper's.
+    The guidance reward is w . phi at the BIRL estimate minus bad_edge_penalty for every bad
+    label an edge got, never cancelled by good ones (BlindCfg.bad_edge_penalty); the likelihood
+    is the paper's.
     """
 
     def __init__(
@@ -50,13 +51,13 @@ class BirlLearner:
         self._w = np.zeros(model.features.shape[1])
         self._edges: list[int] = []
         self._good: list[bool] = []
-        self._balance = np.zeros(model.n_edges)
+        self._bad = np.zeros(model.n_edges)
         self.last: BirlResult | None = None
 
     def reward(self, rng: np.random.Generator) -> np.ndarray:
         """w . phi at the current estimate (all zeros before the first critique), minus the
-        penalty on edges known bad."""
-        return self.model.reward(self._w) - self.bad_edge_penalty * (self._balance < 0)
+        penalties of the bad labels."""
+        return self.model.reward(self._w) - self.bad_edge_penalty * self._bad
 
     def weights(self) -> np.ndarray:
         """The current estimate, (k,)."""
@@ -73,7 +74,7 @@ class BirlLearner:
         """Add the labels and rerun PolicyWalk (the paper's likelihood sees edges only)."""
         self._edges += [int(e) for e in edges]
         self._good += [bool(g) for g in good]
-        np.add.at(self._balance, np.asarray(edges), np.where(np.asarray(good, bool), 1.0, -1.0))
+        np.add.at(self._bad, np.asarray(edges)[~np.asarray(good, dtype=bool)], 1.0)
         init = None if self.last is None else self.last.map
         self.last = policy_walk(
             self.model, np.array(self._edges), np.array(self._good), self.cfg, rng, init

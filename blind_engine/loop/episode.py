@@ -55,9 +55,10 @@ class BlindCfg:
     switch_cost: float = 0.5
     #: constant subtracted from an edge's reward each time it is critiqued bad (PBLIND)
     penalty: float = 1.0
-    #: BLIND's guidance subtracts this from edges labelled bad more often than good (the paper
-    #: is silent): a bad segment is known unsafe, and a node whose every way on was labelled bad
-    #: gets a low value, so the search leaves such dead ends instead of repeating the path
+    #: BLIND's guidance subtracts this from an edge's reward for every bad label it got, never
+    #: cancelled by good ones (the paper is silent): a node whose every way on was labelled bad
+    #: gets a low value, so the search leaves such dead ends instead of repeating the path (the
+    #: segment likelihood's unit is log-probability: 100 makes a known-bad edge a last resort)
     bad_edge_penalty: float = 100.0
     #: weight of the guidance targets' orientation in Guided TrajOpt, relative to position (rad
     #: against m); 0 constrains position only. With 1, Box motions pass within ~0.03 rad of the

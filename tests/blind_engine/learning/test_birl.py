@@ -9,6 +9,7 @@ import pytest
 from scipy.special import logsumexp
 
 from blind_engine.learning.birl import BirlCfg, policy_walk
+from blind_engine.learning.learners import BirlLearner
 from blind_engine.learning.likelihood import CritiqueLikelihood, QSolver
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.model import TaskModel
@@ -151,3 +152,16 @@ def test_chains_run_side_by_side_pool_their_samples_and_are_reproducible() -> No
     assert a.samples.shape == (4 * 20, model.features.shape[1])
     per_chain = a.samples.reshape(20, 4, -1)[-1]
     assert len({row.tobytes() for row in per_chain}) > 1, "the chains did not move apart"
+
+
+def test_bad_labels_accumulate_and_good_ones_do_not_cancel_them() -> None:
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    edges = model.edge_ids(dp_path(model, model.reward(np.zeros(model.features.shape[1]))))
+    learner = BirlLearner(model, BirlCfg(chain_length=50, burn_in=10), bad_edge_penalty=5.0)
+    rng = np.random.default_rng(0)
+    for good in (False, True, False):
+        learner.learn(edges[3:4], np.array([good]), rng)
+    penalty = model.reward(learner.weights()) - learner.reward(rng)
+    assert penalty[edges[3]] == pytest.approx(10.0)
+    assert np.count_nonzero(penalty) == 1
