@@ -36,7 +36,7 @@ class RewardLearner(Protocol):
 
 
 class BirlLearner:
-    """BLIND's learner: PolicyWalk over all critiques so far, warm-started at the last MAP.
+    """BLIND's learner: PolicyWalk over all critiques so far, each chain resumed where it ended.
 
     The guidance reward is w . phi at the BIRL estimate minus bad_edge_penalty for every bad
     label an edge got, never cancelled by good ones (BlindCfg.bad_edge_penalty); the likelihood
@@ -75,7 +75,7 @@ class BirlLearner:
         self._edges += [int(e) for e in edges]
         self._good += [bool(g) for g in good]
         np.add.at(self._bad, np.asarray(edges)[~np.asarray(good, dtype=bool)], 1.0)
-        init = None if self.last is None else self.last.map
+        init = None if self.last is None else self.last.final
         self.last = policy_walk(
             self.model, np.array(self._edges), np.array(self._good), self.cfg, rng, init
         )

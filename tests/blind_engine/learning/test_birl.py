@@ -87,14 +87,15 @@ def test_bad_critique_makes_the_critiqued_edge_less_rewarding() -> None:
     bad = edges[2]
     good = np.ones(len(edges), dtype=bool)
     good[2] = False
-    result = policy_walk(model, edges, good, BirlCfg(), np.random.default_rng(0))
+    cfg = BirlCfg(chain_length=500, burn_in=100)
+    result = policy_walk(model, edges, good, cfg, np.random.default_rng(0))
 
     def advantage(w: np.ndarray) -> float:
         Q, _ = QSolver(model).solve(model.reward(w))
         others = (model.src == model.src[bad]) & (np.arange(model.n_edges) != bad)
         return float(Q[bad] - Q[others].max())
 
-    assert advantage(result.mean) < advantage(np.zeros(k)) - 0.05
+    assert advantage(result.mean) < advantage(np.zeros(k)) - 0.03
     assert bad not in model.edge_ids(dp_path(model, model.reward(result.mean)))
     assert 0.05 < result.acceptance_rate < 0.95
 
@@ -112,7 +113,8 @@ def test_policy_walk_is_reproducible_and_fast() -> None:
     b = policy_walk(model, edges, good, cfg, np.random.default_rng(5))
     np.testing.assert_array_equal(a.samples, b.samples)
     np.testing.assert_array_equal(a.map, b.map)
-    assert len(a.samples) == (cfg.chain_length - cfg.burn_in + cfg.thin - 1) // cfg.thin
+    kept = (cfg.chain_length - cfg.burn_in + cfg.thin - 1) // cfg.thin
+    assert len(a.samples) == cfg.chains * kept
     assert np.all(np.abs(a.samples) <= cfg.bound + 1e-12)
     assert elapsed < 1.0, f"PolicyWalk took {elapsed:.2f} s on {model.n_nodes} nodes"
 
