@@ -286,7 +286,8 @@ def reward_episode(records: Sequence[Record], task: str) -> Record | None:
 
 
 def plot_reward(record: Record, path: Path) -> None:
-    """The task model's edges coloured by the learned reward w . phi, top and side views, with
+    """The task model's edges coloured by the learned reward (w . phi, or the segment
+    likelihood's expected log P(good)), top and side views, with
     the last guidance path in black."""
     import matplotlib
 
@@ -317,7 +318,7 @@ def plot_reward(record: Record, path: Path) -> None:
         ax.set_title(name)
         ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()
-    fig.colorbar(lines, ax=axes, label="learned reward w . phi (edge)")
+    fig.colorbar(lines, ax=axes, label="learned reward of each edge")
     axes[0].legend(loc="best", fontsize=8)
     verdict = "approved" if record["success"] else "failed"
     fig.suptitle(

@@ -14,13 +14,12 @@ from tqdm import tqdm
 
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.loop.episode import IterationRecord
-from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.models import method_task_model
 from blind_engine.methods.registry import (
     make_method,
     no_experience_result,
 )
-from blind_engine.task.experience import ExperienceGraph
+from blind_engine.task.model import TaskModel
 from clients.eval_plan import (
     RECORDS_FILE,
     Episode,
@@ -33,7 +32,6 @@ from clients.eval_plan import (
 from clients.eval_pool import run_jobs
 from clients.eval_worlds import (
     EXPERIENCE_LOG,
-    PreparedWorld,
     build_experience_file,
     experience_of,
     experience_planned,
@@ -84,16 +82,13 @@ def _iteration(record: IterationRecord, verdict: dict[str, Any]) -> dict[str, An
     return {**out, **verdict}
 
 
-def reward_graph(
-    world: PreparedWorld, graph: ExperienceGraph, weights: np.ndarray, mcfg: MethodCfg
-) -> dict[str, list]:
-    """The task model of a graph episode with w . phi on every edge, for the reward plot."""
-    model = method_task_model(world.planning, world.problem(graph), graph, mcfg.blind, mcfg.grid)
+def reward_graph(model: TaskModel, reward: np.ndarray) -> dict[str, list]:
+    """A graph episode's task model with its learned reward on every edge, for the reward plot."""
     return {
         "positions": np.round(model.positions, 4).tolist(),
         "src": model.src.tolist(),
         "dst": model.dst.tolist(),
-        "reward": np.round(model.reward(weights), 6).tolist(),
+        "reward": np.round(reward, 6).tolist(),
         "start": model.start,
         "goal": model.goal,
     }
@@ -141,9 +136,15 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
         ],
         "trajectory": _jsonable(result.trajectory),
     }
-    weights = result.records[-1].weights if result.records else None
-    if episode.method == "blind" and graph is not None and weights is not None:
-        record["reward_graph"] = reward_graph(world, graph, weights, mcfg)
+    if episode.method == "blind" and graph is not None and result.records:
+        weights = result.records[-1].weights
+        if result.final_reward is not None and result.model is not None:
+            record["reward_graph"] = reward_graph(result.model, result.final_reward)
+        elif weights is not None:
+            model = method_task_model(
+                world.planning, world.problem(graph), graph, mcfg.blind, mcfg.grid
+            )
+            record["reward_graph"] = reward_graph(model, model.reward(np.asarray(weights)))
     return record
 
 

@@ -39,6 +39,10 @@ class SegmentLearner:
         """Edge rewards (E,): the posterior's mean log P(good) plus the fixed costs."""
         return self.sample_rewards().mean(axis=0)
 
+    def log_good(self) -> np.ndarray:
+        """The posterior mean of each edge's log P(good), (E,) (the learned reward alone)."""
+        return self.posterior.sample_log_safe(self.model.cells).mean(axis=0)
+
     def weights(self) -> None:
         """The cells are too many to record per iteration (see `blamed`)."""
         return None

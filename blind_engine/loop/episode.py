@@ -65,8 +65,9 @@ class BlindCfg:
     #: guidance nodes' configurations, with 0 up to 0.4 rad away (so a segment's label would be
     #: about a motion the graph never held)
     orientation_weight: float = 1.0
-    #: BLIND's critique likelihood, one of LIKELIHOODS
-    likelihood: str = "paper"
+    #: BLIND's critique likelihood, one of LIKELIHOODS (methods on a grid task model, whose
+    #: cells hold no configurations, keep the paper's)
+    likelihood: str = "segment"
     #: prior and sampler of the segment likelihood
     safety: SafetyCfg = field(default_factory=SafetyCfg)
     #: the workspace cells of the segment likelihood
@@ -199,6 +200,11 @@ class EpisodeResult:
     method: str
     #: feature set of the reward
     features: str
+    #: the task model at the end (grown, if experience grew) and the learned reward of its edges
+    #: (E,) at the end, for learners whose reward is not w . phi (the segment likelihood's
+    #: posterior mean log P(good)); None otherwise
+    model: TaskModel | None = None
+    final_reward: np.ndarray | None = None
 
 
 def path_length(trajectory: np.ndarray) -> float:
@@ -354,6 +360,8 @@ class BlindEpisode:
             records=tuple(self.records),
             method=self.method,
             features=self.cfg.features,
+            model=self.model,
+            final_reward=self.learner.log_good() if hasattr(self.learner, "log_good") else None,
         )
 
     def result(self) -> EpisodeResult:
