@@ -7,11 +7,12 @@ from __future__ import annotations
 import logging
 import queue
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from services.messages import CandidateMsg, CritiqueMsg, ResultMsg
-from services.wire import MessageError, decode, encode
+from services.wire import MessageError, decode, encode, quote
 from services.zenoh_config import Keys, RemoteError, query
 
 if TYPE_CHECKING:
@@ -43,33 +44,55 @@ def wait_query(
             stop.wait(0.5)
 
 
+#: candidates and results waiting to be reviewed; more are dropped (and counted in the log)
+INBOX: int = 64
+#: critiques remembered for re-putting, by candidate digest (the oldest are forgotten)
+ANSWERED: int = 1024
+
+
 class CriticLoop:
-    """Receives candidates on a zenoh thread; reviews them one at a time on the caller's thread."""
+    """Receives candidates on a zenoh thread; reviews them one at a time on the caller's thread.
+
+    Only candidates addressed to this critic are reviewed. A critique names the digest of the
+    candidate it judged and is remembered by that digest, never by (session, iteration) alone,
+    so a forged candidate cannot make the critic answer a real one it has not seen.
+    """
 
     def __init__(self, session: zenoh.Session, keys: Keys, critic_id: str, sessions: str) -> None:
         """Review candidates of `sessions` (a session id or `*`)."""
         self.session = session
         self.keys = keys
         self.critic_id = critic_id
-        self.inbox: queue.Queue[tuple[float, CandidateMsg | ResultMsg]] = queue.Queue()
-        #: critique sent per (session, iteration), and when
-        self.answered: dict[tuple[str, int], tuple[float, bytes]] = {}
+        self.inbox: queue.Queue[tuple[float, CandidateMsg | ResultMsg]] = queue.Queue(INBOX)
+        #: critique sent per candidate digest, and when
+        self.answered: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
+        self.dropped = 0
         self._subs = [
             session.declare_subscriber(keys.session(sessions, "candidate"), self._on_candidate),
             session.declare_subscriber(keys.session(sessions, "result"), self._on_result),
         ]
 
-    def _on_candidate(self, sample: zenoh.Sample) -> None:
+    def _take(self, sample: zenoh.Sample, cls: type[CandidateMsg | ResultMsg]) -> None:
         try:
-            self.inbox.put((time.monotonic(), decode(CandidateMsg, sample.payload.to_bytes())))
+            item = decode(cls, sample.payload.to_bytes())
         except MessageError as err:
-            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+            log.warning("dropped a put on %s: %s", quote(str(sample.key_expr)), err)
+            return
+        if isinstance(item, CandidateMsg) and item.critic != self.critic_id:
+            return  # another critic's
+        try:
+            self.inbox.put_nowait((time.monotonic(), item))
+        except queue.Full:
+            self.dropped += 1
+            log.warning(
+                "inbox full: dropped a put on %s (%d so far)", sample.key_expr, self.dropped
+            )
+
+    def _on_candidate(self, sample: zenoh.Sample) -> None:
+        self._take(sample, CandidateMsg)
 
     def _on_result(self, sample: zenoh.Sample) -> None:
-        try:
-            self.inbox.put((time.monotonic(), decode(ResultMsg, sample.payload.to_bytes())))
-        except MessageError as err:
-            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+        self._take(sample, ResultMsg)
 
     def serve(self, review: Review, stop: threading.Event, until_result: bool = False) -> int:
         """Review candidates until stop is set (or, with until_result, the first result)."""
@@ -83,19 +106,23 @@ class CriticLoop:
                     print(f"session {item.session} ended: {item.status}", flush=True)
                     return 0 if item.success else 1
                 continue
-            key = (item.session, item.iteration)
-            if key not in self.answered:
+            digest = item.digest
+            if digest not in self.answered:
                 verdict = review(item)
                 if verdict is None:
                     continue
                 labels = getattr(verdict, "labels", ())
                 critique = CritiqueMsg(
-                    item.session, self.critic_id, item.iteration, not labels, labels
+                    item.session, self.critic_id, item.iteration, digest, not labels, labels
                 )
-                self.answered[key] = (time.monotonic(), encode(critique))
-            elif received < self.answered[key][0]:
+                self.answered[digest] = (time.monotonic(), encode(critique))
+                while len(self.answered) > ANSWERED:
+                    self.answered.popitem(last=False)
+            elif received < self.answered[digest][0]:
                 continue  # put again while we were reviewing it: answered already
-            self.session.put(self.keys.session(item.session, "critique"), self.answered[key][1])
+            self.answered.move_to_end(digest)
+            key = self.keys.critique(item.session, self.critic_id)
+            self.session.put(key, self.answered[digest][1])
         return 0
 
     def close(self) -> None:

@@ -29,7 +29,7 @@ from services.messages import (
     SolveRequest,
     StatusMsg,
 )
-from services.wire import MessageError, decode
+from services.wire import MessageError, decode, quote
 from services.zenoh_config import Keys, RemoteError, alive, query
 from sim_scenes.pictures import draw_candidate
 
@@ -38,6 +38,9 @@ if TYPE_CHECKING:
 
 
 log = logging.getLogger(__name__)
+
+#: events of a followed session waiting to be handled; more are dropped (with a log line)
+FOLLOWED: int = 256
 
 
 @dataclass
@@ -82,30 +85,46 @@ def solve_remote(
     on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
 ) -> SessionLog:
     """Start a session and follow it to its result (RemoteError after the session timeout)."""
-    _, sid = start_session(session, keys, request, planner, cfg)
-    return follow(session, keys, sid, cfg.session_timeout, on_event)
+    owner, sid = start_session(session, keys, request, planner, cfg)
+    return follow(session, keys, sid, owner, request.critic, cfg.session_timeout, on_event)
 
 
 def follow(
     session: zenoh.Session,
     keys: Keys,
     sid: str,
+    owner: str,
+    critic: str,
     timeout: float,
     on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
 ) -> SessionLog:
-    """Follow session sid to its result, recording what is put from now on."""
+    """Follow session sid to its result, recording what is put from now on: candidates and the
+    result only from the planner that owns the session, critiques only from its critic (in
+    peer mode anyone can put anything; the secure router refuses what does not come from them)."""
     record = SessionLog(sid)
-    events: queue.Queue[CandidateMsg | CritiqueMsg | ResultMsg] = queue.Queue()
-    kinds = {"candidate": CandidateMsg, "critique": CritiqueMsg, "result": ResultMsg}
+    events: queue.Queue[CandidateMsg | CritiqueMsg | ResultMsg] = queue.Queue(FOLLOWED)
 
-    def on_sample(sample: zenoh.Sample) -> None:
-        what = str(sample.key_expr).rsplit("/", 1)[-1]
+    def take(sample: zenoh.Sample, cls: type[CandidateMsg | CritiqueMsg | ResultMsg]) -> None:
         try:
-            events.put(decode(kinds[what], sample.payload.to_bytes()))
-        except (MessageError, KeyError) as err:
-            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+            event = decode(cls, sample.payload.to_bytes())
+        except MessageError as err:
+            log.warning("dropped a put on %s: %s", quote(str(sample.key_expr)), err)
+            return
+        critique = isinstance(event, CritiqueMsg)
+        source = event.critic if critique else event.planner
+        if event.session != sid or source != (critic if critique else owner):
+            log.warning("refused a %s of session %s from %s", cls.__name__, sid, source)
+            return
+        try:
+            events.put_nowait(event)
+        except queue.Full:
+            log.warning("too many puts on session %s: dropped a %s", sid, cls.__name__)
 
-    subscriber = session.declare_subscriber(keys.session(sid, "*"), on_sample)
+    subscribers = [
+        session.declare_subscriber(keys.session(sid, "candidate"), lambda s: take(s, CandidateMsg)),
+        session.declare_subscriber(keys.critique(sid, critic), lambda s: take(s, CritiqueMsg)),
+        session.declare_subscriber(keys.session(sid, "result"), lambda s: take(s, ResultMsg)),
+    ]
     try:
         deadline = time.monotonic() + timeout
         seen: set[tuple[str, int]] = set()
@@ -115,7 +134,8 @@ def follow(
                 raise RemoteError(f"session {sid} did not end within {timeout} s")
             if time.monotonic() >= next_poll:  # a result put before we subscribed is not lost
                 status = query(session, keys.session(sid, "status"), StatusMsg)
-                record.result = status.result
+                if status.result is not None and status.result.planner == owner:
+                    record.result = status.result
                 next_poll = time.monotonic() + 5.0
             try:
                 event = events.get(timeout=0.2)
@@ -133,7 +153,8 @@ def follow(
             )
             on_event(event)
     finally:
-        subscriber.undeclare()
+        for subscriber in subscribers:
+            subscriber.undeclare()
     return record
 
 

@@ -70,7 +70,13 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
             record = follow(
-                session, keys, sid, timing.session_timeout, lambda e: print(describe(e), flush=True)
+                session,
+                keys,
+                sid,
+                planner,
+                request.critic,
+                timing.session_timeout,
+                lambda e: print(describe(e), flush=True),
             )
             result = record.result
             assert result is not None

@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import re
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar
 
 import numpy as np
 
-from services.wire import IDENT, Message, MessageError, array_field, sized
+from services.wire import IDENT, Message, MessageError, array_field, quote, sized
 
 
 @dataclass(frozen=True, eq=False)
 class Observation(Message):
     """One sensing of the world: the OctoMap and the same map as a three-state voxel grid."""
+
+    MAX_BYTES: ClassVar[int] = 8 * 1024 * 1024  # a 0.7 MB map today
 
     world: str = field(metadata=IDENT)
     #: sequence number of the observation, from 0
@@ -43,6 +48,8 @@ class Observation(Message):
 @dataclass(frozen=True, eq=False)
 class ProblemMsg(Message):
     """The motion planning problem posed in a world."""
+
+    MAX_BYTES: ClassVar[int] = 16 * 1024  # under 1 kB today
 
     world: str = field(metadata=IDENT)
     task: str
@@ -75,6 +82,8 @@ class ProblemMsg(Message):
 class Shape(Message):
     """A solid or hazard primitive of the world (sim_scenes.scene_spec.Solid or Hazard)."""
 
+    MAX_BYTES: ClassVar[int] = 16 * 1024
+
     name: str
     #: "box" or "cylinder" (hazards are boxes)
     kind: str
@@ -90,12 +99,16 @@ class Shape(Message):
     def validate(self) -> None:
         dims = {"box": 3, "cylinder": 2}.get(self.kind)
         if dims != self.size.shape[0] or np.any(self.size <= 0):
-            raise MessageError(f"shape {self.name!r}: kind {self.kind!r} with size {self.size}")
+            raise MessageError(
+                f"shape {quote(self.name)}: kind {quote(self.kind)} with size {self.size}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
 class Truth(Message):
     """The full geometry of a world, for the oracle critic only."""
+
+    MAX_BYTES: ClassVar[int] = 256 * 1024  # a few kB today
 
     world: str = field(metadata=IDENT)
     task: str
@@ -107,6 +120,8 @@ class Truth(Message):
 @dataclass(frozen=True, eq=False)
 class SolveRequest(Message):
     """Start a session: solve the world's problem with a method, reviewed by a critic."""
+
+    MAX_BYTES: ClassVar[int] = 4 * 1024
 
     world: str = field(metadata=IDENT)
     critic: str = field(metadata=IDENT)
@@ -127,6 +142,8 @@ class SolveRequest(Message):
 class SolveReply(Message):
     """The planner's answer to a SolveRequest: the id of the session it started."""
 
+    MAX_BYTES: ClassVar[int] = 1024
+
     session: str = field(metadata=IDENT)
     planner: str = field(metadata=IDENT)
 
@@ -134,6 +151,8 @@ class SolveReply(Message):
 @dataclass(frozen=True, eq=False)
 class CandidateMsg(Message):
     """A candidate trajectory put for review."""
+
+    MAX_BYTES: ClassVar[int] = 1024 * 1024  # ~11k waypoints
 
     session: str = field(metadata=IDENT)
     world: str = field(metadata=IDENT)
@@ -158,22 +177,45 @@ class CandidateMsg(Message):
         starts_ok = steps.size and steps[0, 0] == 0 and np.all(steps[1:, 0] == steps[:-1, 1])
         if not (starts_ok and np.all(steps[:, 0] < steps[:, 1]) and steps[-1, 1] == last):
             raise MessageError(
-                f"segment_steps must be contiguous from 0 to {last}, got {steps.tolist()}"
+                f"segment_steps must be contiguous from 0 to {last}, got {quote(steps.tolist())}"
             )
+
+    @functools.cached_property
+    def digest(self) -> str:
+        """What a critique names to say which candidate it judged: a hash of the session, the
+        iteration and every array a critic is shown, as sent."""
+        h = hashlib.sha256(f"{self.session}|{self.iteration}|".encode())
+        for array in (self.trajectory, self.segment_steps, self.ee_positions):
+            h.update(repr(array.shape).encode())
+            h.update(array.tobytes())
+        return h.hexdigest()[:DIGEST_CHARS]
+
+
+#: hex characters of a candidate digest (128 bits)
+DIGEST_CHARS: int = 32
+DIGEST_PATTERN = re.compile(f"[0-9a-f]{{{DIGEST_CHARS}}}")
 
 
 @dataclass(frozen=True, eq=False)
 class CritiqueMsg(Message):
     """A critic's verdict on one iteration: accept, or a label per segment."""
 
+    MAX_BYTES: ClassVar[int] = 16 * 1024
+
     session: str = field(metadata=IDENT)
     critic: str = field(metadata=IDENT)
     iteration: int
+    #: CandidateMsg.digest of the candidate judged
+    digest: str
     accept: bool
     #: True = good, one per segment; empty when accept
     labels: tuple[bool, ...]
 
     def validate(self) -> None:
+        if not DIGEST_PATTERN.fullmatch(self.digest):
+            raise MessageError(
+                f"digest must be {DIGEST_CHARS} hex digits, got {quote(self.digest)}"
+            )
         if self.iteration < 1:
             raise MessageError(f"iteration must be >= 1, got {self.iteration}")
         if self.accept == bool(self.labels):
@@ -219,6 +261,8 @@ SERVICE_ENDS: frozenset[SessionEnd] = frozenset(
 class ResultMsg(Message):
     """How a session ended."""
 
+    MAX_BYTES: ClassVar[int] = 1024 * 1024  # ~11k waypoints
+
     session: str = field(metadata=IDENT)
     world: str = field(metadata=IDENT)
     planner: str = field(metadata=IDENT)
@@ -241,7 +285,7 @@ class ResultMsg(Message):
     def validate(self) -> None:
         if self.end not in SessionEnd.__members__.values():
             raise MessageError(
-                f"end must be one of {[e.value for e in SessionEnd]}, got {self.end!r}"
+                f"end must be one of {[e.value for e in SessionEnd]}, got {quote(self.end)}"
             )
 
     #: fields of `blind solve --json`
@@ -268,6 +312,8 @@ class ResultMsg(Message):
 class StatusMsg(Message):
     """Where a session is: running at an iteration, or finished with its result."""
 
+    MAX_BYTES: ClassVar[int] = 1024 * 1024  # a ResultMsg inside
+
     session: str = field(metadata=IDENT)
     #: "running" or "finished"
     state: str
@@ -279,12 +325,16 @@ class StatusMsg(Message):
             "running",
             "finished",
         ):
-            raise MessageError(f"state {self.state!r} does not fit result {self.result!r:.40}")
+            raise MessageError(
+                f"state {quote(self.state)} does not fit result {quote(self.result)}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
 class ExecuteRequest(Message):
     """A trajectory for the world to execute in simulation."""
+
+    MAX_BYTES: ClassVar[int] = 1024 * 1024  # ~14k waypoints
 
     joint_names: tuple[str, ...] = field(metadata=sized("D"))
     #: waypoints, rad or m, shape (T+1, D)
@@ -298,6 +348,8 @@ class ExecuteRequest(Message):
 @dataclass(frozen=True, eq=False)
 class ExecuteReply(Message):
     """What executing a trajectory met in the simulation."""
+
+    MAX_BYTES: ClassVar[int] = 64 * 1024
 
     #: one line per contact: link, obstacle, kind
     contacts: tuple[str, ...]

@@ -2,8 +2,9 @@
 
 Each session runs one `Method` (Algorithm 1 or a baseline) in a spawned worker process; a
 thread of the planner relays the worker's candidates to a `RemoteCritic`. The planner answers
-`solve` and `status` queries and takes critiques from `{p}/session/*/critique`. A bad request
-gets an error reply, a bad critique a log line.
+`solve` and `status` queries and takes critiques from `{p}/session/*/critique/*`: only the
+critic a session was requested for, on the key of its own id, naming the digest of the awaited
+candidate. A bad request gets an error reply, a bad critique a log line.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from services.remote_critic import (
     SessionStoppedError,
 )
 from services.session_worker import session_worker
-from services.wire import MessageError, decode, encode
+from services.wire import MessageError, decode, encode, quote
 from services.zenoh_config import (
     Keys,
     RemoteError,
@@ -129,7 +130,7 @@ class PlannerService:
         return [
             self.session.declare_queryable(self.keys.solve(self.ident), self._on_solve),
             self.session.declare_queryable(self.keys.session("*", "status"), self._on_status),
-            self.session.declare_subscriber(self.keys.session("*", "critique"), self._on_critique),
+            self.session.declare_subscriber(self.keys.critique("*", "*"), self._on_critique),
         ]
 
     def _on_solve(self, query_: zenoh.Query) -> None:
@@ -143,18 +144,27 @@ class PlannerService:
     def _on_critique(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
-            sid = self.keys.session_of(key)
+            sid, critic = self.keys.critique_of(key)
             critique = decode(CritiqueMsg, sample.payload.to_bytes())
-            if critique.session != sid:
-                raise MessageError(f"session {critique.session!r} put on the key of {sid!r}")
+            if (critique.session, critique.critic) != (sid, critic):
+                raise MessageError(
+                    f"critique of {quote(critique.session)} by {quote(critique.critic)} put on "
+                    f"the key of {sid} by {critic}"
+                )
         except (MessageError, ValueError) as err:
-            log.warning("bad critique on %s: %s", key, err)
+            log.warning("bad critique on %s: %s", quote(key), err)
             return
         with self._lock:
             run = self.runs.get(sid)
         if run is None:
+            log.warning("critique on %s for unknown session %s (from %s)", key, sid, critic)
+            return
+        if critic != run.request.critic:
             log.warning(
-                "critique on %s for unknown session %s (from %s)", key, sid, critique.critic
+                "refused a critique of session %s from %s: its critic is %s",
+                sid,
+                critic,
+                run.request.critic,
             )
             return
         reason = run.critic.offer(critique)
@@ -186,10 +196,10 @@ class PlannerService:
             features=request.features or DEFAULT_FEATURES,
         )
         if request.method not in METHOD_NAMES:
-            raise ValueError(f"method must be one of {METHOD_NAMES}, got {request.method!r}")
+            raise ValueError(f"method must be one of {METHOD_NAMES}, got {quote(request.method)}")
         if request.features and request.features not in FEATURE_SETS:
             raise ValueError(
-                f"features must be one of {list(FEATURE_SETS)}, got {request.features!r}"
+                f"features must be one of {list(FEATURE_SETS)}, got {quote(request.features)}"
             )
         with self._lock:
             self._prune()
@@ -231,7 +241,7 @@ class PlannerService:
         with self._lock:
             run = self.runs.get(sid)
         if run is None:
-            raise KeyError(f"planner {self.ident} has no session {sid!r}")
+            raise KeyError(f"planner {self.ident} has no session {quote(sid)}")
         state = "running" if run.result is None else "finished"
         return StatusMsg(sid, state, run.critic.iteration, run.result)
 

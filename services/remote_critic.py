@@ -81,23 +81,22 @@ class RemoteCritic:
     def review(self, candidate: Candidate) -> Accept | Critique:
         """Put the candidate until its critique comes (CriticTimeoutError, SessionStoppedError)."""
         i = self.info
-        payload = encode(
-            CandidateMsg(
-                session=i.session,
-                world=i.world,
-                critic=i.critic,
-                planner=i.planner,
-                method=i.method,
-                iteration=candidate.iteration,
-                budget=i.budget,
-                joint_names=i.joint_names,
-                trajectory=candidate.trajectory,
-                segment_steps=candidate.segment_steps,
-                ee_positions=candidate.ee_positions,
-            )
+        message = CandidateMsg(
+            session=i.session,
+            world=i.world,
+            critic=i.critic,
+            planner=i.planner,
+            method=i.method,
+            iteration=candidate.iteration,
+            budget=i.budget,
+            joint_names=i.joint_names,
+            trajectory=candidate.trajectory,
+            segment_steps=candidate.segment_steps,
+            ee_positions=candidate.ee_positions,
         )
+        payload = encode(message)
         with self._lock:
-            self._awaiting = (candidate.iteration, candidate.n_segments)
+            self._awaiting = (candidate.iteration, candidate.n_segments, message.digest)
             self._answer = None
             self._arrived.clear()
         self.shown += 1
@@ -129,9 +128,11 @@ class RemoteCritic:
         with self._lock:
             if self._awaiting is None:
                 return f"iteration {critique.iteration} is not awaited: stale or duplicate"
-            iteration, n_segments = self._awaiting
+            iteration, n_segments, digest = self._awaiting
             if critique.iteration != iteration:
                 return f"iteration {critique.iteration} while awaiting {iteration}: stale"
+            if critique.digest != digest:
+                return f"digest {critique.digest} is not that of candidate {iteration} ({digest})"
             if self._answer is not None:
                 return f"iteration {critique.iteration} already has a critique: duplicate"
             if not critique.accept and len(critique.labels) != n_segments:

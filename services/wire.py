@@ -4,6 +4,12 @@ shapes, checked on construction and on decoding.
 `encode(message)` gives bytes; `decode(Type, payload)` gives the message back or raises
 `MessageError` naming the field and the bad value. Arrays travel as
 `{"dtype", "shape", "data"}` maps; every float array must be finite.
+
+Every payload comes from the network and is untrusted, so `decode` bounds the work it can
+cause before doing any: the payload's size against the message type's `MAX_BYTES` (checked
+before unpacking), msgpack's string, binary, array and map lengths, the nesting depth, and each
+array's number of dimensions and size before it is allocated. Error messages quote at most
+`QUOTE` characters of a bad value, so that a huge value never becomes a huge reply or log line.
 """
 
 from __future__ import annotations
@@ -11,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, fields
-from typing import Any, TypeVar, get_type_hints
+from typing import Any, ClassVar, TypeVar, get_type_hints
 
 import msgpack
 import numpy as np
@@ -23,6 +29,19 @@ VERSION: int = 1
 ID_PATTERN = re.compile(r"[A-Za-z0-9_.-]+")
 
 M = TypeVar("M", bound="Message")
+
+#: characters of a bad value quoted in an error message
+QUOTE: int = 80
+#: deepest nesting of maps and lists in any message (StatusMsg > ResultMsg > array map: 3)
+MAX_DEPTH: int = 6
+#: longest string, list or map in any message (labels, contacts, solids are far shorter)
+MAX_ITEMS: int = 10_000
+
+
+def quote(value: Any, limit: int = QUOTE) -> str:
+    """repr(value), cut to `limit` characters (with an ellipsis and the full length)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} chars)"
 
 
 class MessageError(ValueError):
@@ -47,6 +66,9 @@ def sized(dim: str) -> dict[str, Any]:
 class Message:
     """Base of every wire message: type and shape checks driven by the field declarations."""
 
+    #: largest encoded size decode() accepts, bytes (sized per message type for its real use)
+    MAX_BYTES: ClassVar[int] = 64 * 1024
+
     def __post_init__(self) -> None:
         dims: dict[str, int] = {}
         hints = get_type_hints(type(self))
@@ -60,7 +82,7 @@ class Message:
             object.__setattr__(self, f.name, _check_scalar(f.name, value, hint))
             value = getattr(self, f.name)
             if f.metadata.get("id") and not ID_PATTERN.fullmatch(value):
-                raise MessageError(f"{f.name} must match {ID_PATTERN.pattern}, got {value!r}")
+                raise MessageError(f"{f.name} must match {ID_PATTERN.pattern}, got {quote(value)}")
             if "len" in f.metadata:
                 _bind(dims, f.metadata["len"], len(value), f.name)
         self.validate()
@@ -168,16 +190,16 @@ def _to_wire(value: Any) -> Any:
     return value
 
 
-def _array_from_wire(name: str, value: Any, dtype: np.dtype) -> np.ndarray:
+def _array_from_wire(name: str, value: Any, dtype: np.dtype, ndim: int) -> np.ndarray:
     if not isinstance(value, dict) or set(value) != {"dtype", "shape", "data"}:
-        raise MessageError(f"{name} must be a map with dtype, shape and data, got {value!r:.80}")
+        raise MessageError(f"{name} must be a map with dtype, shape and data, got {quote(value)}")
     if value["dtype"] != dtype.str:
-        raise MessageError(f"{name} must have dtype {dtype.str!r}, got {value['dtype']!r}")
+        raise MessageError(f"{name} must have dtype {dtype.str!r}, got {quote(value['dtype'])}")
     shape = value["shape"]
-    if not isinstance(shape, list) or not all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape
-    ):
-        raise MessageError(f"{name} shape must be a list of sizes, got {shape!r:.80}")
+    if not isinstance(shape, list) or len(shape) != ndim:
+        raise MessageError(f"{name} shape must be a list of {ndim} sizes, got {quote(shape)}")
+    if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape):
+        raise MessageError(f"{name} shape must be a list of sizes, got {quote(shape)}")
     data = value["data"]
     if not isinstance(data, bytes) or len(data) != math.prod(shape) * dtype.itemsize:
         size = len(data) if isinstance(data, bytes) else type(data).__name__
@@ -195,7 +217,8 @@ def _from_wire(cls: type[M], data: dict[str, Any], where: str) -> M:
     for f in fields(cls):
         value = data[f.name]
         if "array" in f.metadata:
-            value = _array_from_wire(f.name, value, f.metadata["array"][0])
+            dtype, shape = f.metadata["array"]
+            value = _array_from_wire(f.name, value, dtype, len(shape))
         kwargs[f.name] = value
     try:
         return cls(**kwargs)
@@ -210,12 +233,44 @@ def encode(message: Message) -> bytes:
 
 def decode(cls: type[M], payload: bytes) -> M:
     """The message of type cls in payload; MessageError names what is wrong with it."""
+    if len(payload) > cls.MAX_BYTES:
+        raise MessageError(
+            f"{cls.__name__}: payload of {len(payload)} bytes is over its limit of "
+            f"{cls.MAX_BYTES} bytes"
+        )
     try:
-        data = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        data = msgpack.unpackb(
+            payload,
+            raw=False,
+            strict_map_key=True,
+            max_str_len=MAX_ITEMS,
+            max_array_len=MAX_ITEMS,
+            max_map_len=MAX_ITEMS,
+            max_bin_len=cls.MAX_BYTES,
+            max_ext_len=0,
+        )
     except (msgpack.UnpackException, ValueError) as err:
-        raise MessageError(f"{cls.__name__}: payload is not msgpack ({err})") from err
+        raise MessageError(f"{cls.__name__}: payload is not msgpack ({quote(str(err))})") from err
+    if _depth(data) > MAX_DEPTH:
+        raise MessageError(f"{cls.__name__}: payload nests deeper than {MAX_DEPTH} levels")
     if not isinstance(data, dict):
         raise MessageError(f"{cls.__name__}: payload must be a map, got {type(data).__name__}")
     if data.get("v") != VERSION:
-        raise MessageError(f"{cls.__name__}: v must be {VERSION}, got {data.get('v')!r}")
+        raise MessageError(f"{cls.__name__}: v must be {VERSION}, got {quote(data.get('v'))}")
     return _from_wire(cls, data, cls.__name__)
+
+
+def _depth(value: Any) -> int:
+    """How deeply maps and lists nest in a decoded payload (0 for a scalar), without recursion,
+    and stopping as soon as MAX_DEPTH is passed."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return depth
+        deepest = max(deepest, depth)
+        if isinstance(item, dict):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            stack.extend((v, depth + 1) for v in item)
+    return deepest

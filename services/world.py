@@ -10,6 +10,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -26,6 +27,9 @@ if TYPE_CHECKING:
     from sim_scenes.scene_spec import Scene
 
 log = logging.getLogger(__name__)
+
+#: executions that may wait behind the running one
+EXECUTIONS_WAITING: int = 2
 
 
 @dataclass(frozen=True)
@@ -70,6 +74,7 @@ def serve(
     token.undeclare()
     for queryable in queryables:
         queryable.undeclare()
+    service.close()
 
 
 class WorldService:
@@ -81,7 +86,13 @@ class WorldService:
         self.observation = encode(observation)
         self.problem = encode(problem_message(world, scene))
         self.truth = encode(truth_message(world, scene))
-        self._execute_lock = threading.Lock()
+        #: executions run one at a time on one thread; a few may wait, more are refused
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="execute")
+        self._slots = threading.BoundedSemaphore(EXECUTIONS_WAITING + 1)
+
+    def close(self) -> None:
+        """Refuse the waiting executions (a running one ends within its wall limit)."""
+        self._executor.shutdown(wait=False, cancel_futures=True)
 
     def declare(self, session: zenoh.Session, keys: Keys) -> list[zenoh.Queryable]:
         """Declare the four queryables of the world on session."""
@@ -97,10 +108,19 @@ class WorldService:
         return out
 
     def _on_execute(self, query: zenoh.Query) -> None:
-        # Executing takes seconds: answer from a worker thread so zenoh's threads stay free.
-        threading.Thread(
-            target=reply_with, args=(query, lambda: self.execute(query), "execute"), daemon=True
-        ).start()
+        # Executing takes seconds: answer from the execution thread so zenoh's threads stay free.
+        if not self._slots.acquire(blocking=False):
+            log.warning("execute refused: %d executions already waiting", EXECUTIONS_WAITING)
+            query.reply_err(f"world {self.world} is busy: try again later")
+            return
+
+        def run() -> None:
+            try:
+                reply_with(query, lambda: self.execute(query), "execute")
+            finally:
+                self._slots.release()
+
+        self._executor.submit(run)
 
     def execute(self, query: zenoh.Query) -> ExecuteReply:
         """Run the requested trajectory in the SAPIEN simulation and report what it met."""
@@ -112,6 +132,5 @@ class WorldService:
         request = decode(ExecuteRequest, query.payload.to_bytes())
         if request.joint_names != tuple(ARM_WITH_TORSO):
             raise ValueError(f"joint_names must be {ARM_WITH_TORSO}, got {request.joint_names}")
-        with self._execute_lock:
-            done = execute_in_sapien(self.scene, request.trajectory)
+        done = execute_in_sapien(self.scene, request.trajectory)
         return ExecuteReply(done.contacts, done.max_tracking_error, done.steps)

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeVar
 
-from services.wire import ID_PATTERN, Message, MessageError, decode, encode
+from services.wire import ID_PATTERN, Message, MessageError, decode, encode, quote
 
 if TYPE_CHECKING:
     import zenoh
@@ -77,20 +77,38 @@ class Keys:
         return f"{self.prefix}/planner/{planner}/solve"
 
     def session(self, sid: str, what: str) -> str:
-        """`{p}/session/{sid}/{what}`: candidate, critique, result or status; sid may be `*`."""
+        """`{p}/session/{sid}/{what}`: candidate, result or status; sid may be `*`."""
         return f"{self.prefix}/session/{sid}/{what}"
+
+    def critique(self, sid: str, critic: str) -> str:
+        """`{p}/session/{sid}/critique/{critic}`: a critic puts only on the key of its own id (the
+        secure router's access control enforces it); either may be `*`."""
+        return f"{self.prefix}/session/{sid}/critique/{critic}"
 
     def alive(self, role: str, ident: str) -> str:
         """`{p}/alive/{role}/{id}`, the liveliness token of a process."""
         return f"{self.prefix}/alive/{role}/{ident}"
 
     def session_of(self, key: str) -> str:
-        """The session id in a `{p}/session/{sid}/...` key; ValueError for another key."""
+        """The session id in a `{p}/session/{sid}/{what}` key; ValueError for another key."""
         head = f"{self.prefix}/session/"
         parts = key[len(head) :].split("/") if key.startswith(head) else []
         if len(parts) != 2 or not ID_PATTERN.fullmatch(parts[0]):
-            raise ValueError(f"{key!r} is not a {head}<sid>/<what> key")
+            raise ValueError(f"{quote(key)} is not a {head}<sid>/<what> key")
         return parts[0]
+
+    def critique_of(self, key: str) -> tuple[str, str]:
+        """(session id, critic id) of a `{p}/session/{sid}/critique/{critic}` key; ValueError for
+        another key."""
+        head = f"{self.prefix}/session/"
+        parts = key[len(head) :].split("/") if key.startswith(head) else []
+        if (
+            len(parts) != 3
+            or parts[1] != "critique"
+            or not all(ID_PATTERN.fullmatch(p) for p in (parts[0], parts[2]))
+        ):
+            raise ValueError(f"{quote(key)} is not a {head}<sid>/critique/<critic> key")
+        return parts[0], parts[2]
 
 
 def build_config(cfg: ZenohCfg) -> zenoh.Config:

@@ -5,6 +5,7 @@ is reported."""
 from __future__ import annotations
 
 import itertools
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,14 +37,60 @@ SPEED_SHARE = 0.5
 DRIVE_STIFFNESS, DRIVE_DAMPING = 10000.0, 200.0
 
 
-def execute_in_sapien(scene: Scene, trajectory: np.ndarray) -> Execution:
+@dataclass(frozen=True)
+class ExecutionCfg:
+    """What a trajectory may ask of the simulation, so that one request cannot occupy it."""
+
+    #: most waypoints
+    max_waypoints: int = 2000
+    #: largest change of any joint between two waypoints, rad or m (TrajOpt's steps are 0.25)
+    max_step: float = 0.5
+    #: longest motion, simulated seconds (its steps are timed by SPEED_SHARE of the limits)
+    max_duration: float = 120.0
+    #: longest wall time of one execution, seconds
+    wall_limit: float = 120.0
+
+
+class ExecutionLimitError(ValueError):
+    """A trajectory that asks more of the simulation than ExecutionCfg allows."""
+
+
+def check_trajectory(trajectory: np.ndarray, max_velocity: np.ndarray, cfg: ExecutionCfg) -> float:
+    """The simulated duration (s) of a (T+1, 8) trajectory, or ExecutionLimitError saying which
+    limit it breaks."""
+    steps = np.abs(np.diff(trajectory, axis=0))
+    if len(trajectory) > cfg.max_waypoints:
+        raise ExecutionLimitError(
+            f"{len(trajectory)} waypoints; at most {cfg.max_waypoints} are executed"
+        )
+    if steps.size and steps.max() > cfg.max_step:
+        raise ExecutionLimitError(
+            f"a joint moves {steps.max():.3g} between two waypoints; at most {cfg.max_step}"
+        )
+    duration = float(np.maximum(steps / (SPEED_SHARE * max_velocity), SIM_DT).max(axis=1).sum())
+    if duration > cfg.max_duration:
+        raise ExecutionLimitError(
+            f"the motion takes {duration:.0f} s at {SPEED_SHARE:.0%} of the joint limits; at "
+            f"most {cfg.max_duration} s"
+        )
+    return duration
+
+
+def execute_in_sapien(
+    scene: Scene, trajectory: np.ndarray, cfg: ExecutionCfg | None = None
+) -> Execution:
     """Track trajectory (T+1, 8) with joint position drives in PhysX; contacts met on the way.
 
     The robot starts at the first waypoint; targets move linearly between waypoints, timed so
     that no joint goes faster than SPEED_SHARE of its limit; gravity is compensated. Contacts are
     PhysX contacts of robot links with solids, and hazards entered (checked on the tracked
-    configurations with the ground truth, as hazards are not physical).
+    configurations with the ground truth, as hazards are not physical). A trajectory beyond the
+    limits of `cfg` is refused (ExecutionLimitError) before anything runs.
     """
+    cfg = cfg or ExecutionCfg()
+    limits = scene.robot.max_velocity
+    check_trajectory(trajectory, limits, cfg)
+    deadline = time.monotonic() + cfg.wall_limit
 
     world = build_sapien_scene(scene, robot_q=trajectory[0])
     world.scene.set_timestep(SIM_DT)
@@ -55,7 +102,6 @@ def execute_in_sapien(scene: Scene, trajectory: np.ndarray) -> Execution:
     names = [j.name for j in active]
     index = [names.index(name) for name in ARM_WITH_TORSO]
     group = [active[i] for i in index]
-    limits = scene.robot.max_velocity
     truth = GroundTruth(scene)
     contacts: set[str] = set()
     worst, steps = 0.0, 0
@@ -73,6 +119,8 @@ def execute_in_sapien(scene: Scene, trajectory: np.ndarray) -> Execution:
                 if any(p.separation < 0 for p in contact.points):
                     names = sorted(body.entity.name for body in contact.bodies)
                     contacts.add(f"{names[0]} x {names[1]} (physx)")
+        if time.monotonic() > deadline:
+            raise ExecutionLimitError(f"the execution ran over its {cfg.wall_limit} s")
         tracked = robot.get_qpos()[index]
         worst = max(worst, float(np.max(np.abs(tracked - b))))
         contacts.update(str(c) for c in truth.check(tracked) if c.kind == "hazard")

@@ -123,11 +123,16 @@ def test_wrong_shapes_nan_and_dtype_are_refused() -> None:
 
 
 def test_critique_labels_must_match_verdict() -> None:
-    CritiqueMsg("s", "c", 2, False, (True, False))
+    d = "ab" * 16
+    CritiqueMsg("s", "c", 2, d, False, (True, False))
     with pytest.raises(MessageError, match="accept=True with 1 labels"):
-        CritiqueMsg("s", "c", 2, True, (True,))
+        CritiqueMsg("s", "c", 2, d, True, (True,))
     with pytest.raises(MessageError, match="labels\\[1\\] must be a bool"):
-        decode(CritiqueMsg, encode(CritiqueMsg("s", "c", 2, False, (True, False)))[:-1] + b"\x01")
+        decode(
+            CritiqueMsg, encode(CritiqueMsg("s", "c", 2, d, False, (True, False)))[:-1] + b"\x01"
+        )
+    with pytest.raises(MessageError, match="digest must be 32 hex digits"):
+        CritiqueMsg("s", "c", 2, "nothex", True, ())
     with pytest.raises(MessageError, match="budget and seed must be >= 0"):
         SolveRequest("w", "c", "blind", -1, 0, "")
     assert SolveRequest("w", "c").budget == 0  # the planner's default
@@ -135,7 +140,37 @@ def test_critique_labels_must_match_verdict() -> None:
 
 def test_keys_name_the_session() -> None:
     keys = Keys("blind")
-    assert keys.session("abc", "critique") == "blind/session/abc/critique"
-    assert keys.session_of("blind/session/abc/critique") == "abc"
+    assert keys.session("abc", "result") == "blind/session/abc/result"
+    assert keys.session_of("blind/session/abc/result") == "abc"
     with pytest.raises(ValueError, match="not a blind/session"):
-        keys.session_of("blind/world/abc/critique")
+        keys.session_of("blind/world/abc/result")
+    assert keys.critique("abc", "alice") == "blind/session/abc/critique/alice"
+    assert keys.critique_of("blind/session/abc/critique/alice") == ("abc", "alice")
+    for bad in ("blind/session/abc/critique", "blind/session/abc/result/alice", "x/y"):
+        with pytest.raises(ValueError, match="critique/<critic> key"):
+            keys.critique_of(bad)
+
+
+def test_oversized_deep_and_high_dimensional_payloads_are_refused_cheaply() -> None:
+    big = msgpack.packb({"v": 1, "session": "s", "method": "x" * (CritiqueMsg.MAX_BYTES + 1)})
+    with pytest.raises(MessageError, match="over its limit of 16384 bytes"):
+        decode(CritiqueMsg, big)
+    deep = b"\x81\xa1a" * 1000 + b"\xc0"
+    with pytest.raises(MessageError, match="nests deeper than"):
+        decode(CritiqueMsg, deep)
+    shape = [1] * 100
+    trajectory = {"dtype": "<f8", "shape": shape, "data": np.zeros(1).tobytes()}
+    data = msgpack.unpackb(encode(candidate()))
+    data["trajectory"] = trajectory
+    with pytest.raises(MessageError, match="trajectory shape must be a list of 2 sizes"):
+        decode(CandidateMsg, msgpack.packb(data, use_bin_type=True))
+
+
+def test_a_candidate_digest_binds_its_session_iteration_and_arrays() -> None:
+    base = candidate()
+    same = decode(CandidateMsg, encode(base))
+    assert same.digest == base.digest and len(base.digest) == 32
+    moved = dataclasses.replace(base, trajectory=base.trajectory + 1e-9)
+    later = dataclasses.replace(base, iteration=base.iteration + 1)
+    other = dataclasses.replace(base, session="s-2")
+    assert len({base.digest, moved.digest, later.digest, other.digest}) == 4

@@ -28,10 +28,12 @@ def test_late_critique_is_taken_after_reputs_and_stale_ones_are_ignored() -> Non
     def critic_side() -> None:
         while len(puts) < 3:
             threading.Event().wait(0.01)
-        reasons.append(critic.offer(CritiqueMsg("s1", "c", 2, True, ())))
-        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, False, (True,))))
-        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, False, (True, False))))
-        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, True, ())))
+        d = puts[0].digest
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 2, d, True, ())))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, d, False, (True,))))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, "f" * 32, False, (True, False))))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, d, False, (True, False))))
+        reasons.append(critic.offer(CritiqueMsg("s1", "c", 1, d, True, ())))
 
     worker = threading.Thread(target=critic_side)
     worker.start()
@@ -41,13 +43,22 @@ def test_late_critique_is_taken_after_reputs_and_stale_ones_are_ignored() -> Non
     assert len(puts) >= 3 and {p.iteration for p in puts} == {1}
     assert "while awaiting 1: stale" in reasons[0]
     assert "1 labels for a candidate of 2 segments" in reasons[1]
-    assert reasons[2] is None and "duplicate" in reasons[3]
+    assert f"digest {'f' * 32} is not that of candidate 1" in reasons[2]
+    assert reasons[3] is None and "duplicate" in reasons[4]
     assert critic.shown == 1
 
 
 def test_accept_then_timeout() -> None:
-    critic = RemoteCritic(INFO, lambda b: None, RemoteCriticCfg(0.01, 0.05), threading.Event())
-    timer = threading.Timer(0.02, critic.offer, [CritiqueMsg("s1", "c", 1, True, ())])
+    puts: list[bytes] = []
+    critic = RemoteCritic(INFO, puts.append, RemoteCriticCfg(0.01, 0.05), threading.Event())
+
+    def accept() -> None:
+        while not puts:
+            threading.Event().wait(0.005)
+        digest = decode(CandidateMsg, puts[0]).digest
+        critic.offer(CritiqueMsg("s1", "c", 1, digest, True, ()))
+
+    timer = threading.Thread(target=accept)
     timer.start()
     assert critic.review(candidate(1)) == Accept()
     with pytest.raises(CriticTimeoutError, match=r"iteration 2 within 0\.05 s"):

@@ -30,7 +30,7 @@ from services.messages import (
     SolveRequest,
     StatusMsg,
 )
-from services.wire import Message, encode
+from services.wire import Message, decode, encode
 from services.zenoh_config import ANY_LOOPBACK, Keys, ZenohCfg, alive, open_session, query
 
 if TYPE_CHECKING:
@@ -47,6 +47,8 @@ class System:
         self.procs, self.session, self.keys = procs, session, Keys(prefix)
         self.common = ["--prefix", prefix, "--listen", ANY_LOOPBACK, "--connect", hub]
         self.seen: dict[str, list[int]] = {}
+        #: the last candidate of each session
+        self.last: dict[str, CandidateMsg] = {}
         self.subscribers: list[zenoh.Subscriber] = []
 
     def errors(self, key: str, payload: bytes | None) -> list[str]:
@@ -62,7 +64,8 @@ class System:
         seen = self.seen.setdefault(sid, [])
 
         def on(sample: zenoh.Sample) -> None:
-            seen.append(msgpack.unpackb(sample.payload.to_bytes())["iteration"])
+            self.last[sid] = decode(CandidateMsg, sample.payload.to_bytes())
+            seen.append(self.last[sid].iteration)
 
         key = self.keys.session(sid, "candidate")
         self.subscribers.append(self.session.declare_subscriber(key, on))
@@ -183,13 +186,16 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     zs.put(candidate, tampered(fake, ee_positions=raw(np.full((5, 3), np.nan))))
     zs.put(candidate, tampered(fake, segment_steps=raw(np.array([[0, 3]]))))
 
-    critique = keys.session(sid, "critique")
+    critique, digest = keys.critique(sid, "person"), system.last[sid].digest
     zs.put(critique, b"\x00\xffjunk")
-    zs.put(critique, tampered(CritiqueMsg(sid, "x", 1, True, ()), v=0))
-    zs.put(critique, encode(CritiqueMsg(sid, "x", 1, False, (False,) * 99)))
-    zs.put(critique, encode(CritiqueMsg(sid, "x", 5, True, ())))
-    zs.put(critique, encode(CritiqueMsg("other", "x", 1, True, ())))
-    zs.put(keys.session("nosuch", "critique"), encode(CritiqueMsg("nosuch", "x", 1, True, ())))
+    zs.put(critique, tampered(CritiqueMsg(sid, "person", 1, digest, True, ()), v=0))
+    zs.put(critique, encode(CritiqueMsg(sid, "person", 1, digest, False, (False,) * 99)))
+    zs.put(critique, encode(CritiqueMsg(sid, "person", 5, digest, True, ())))
+    zs.put(critique, encode(CritiqueMsg("other", "person", 1, digest, True, ())))
+    zs.put(critique, encode(CritiqueMsg(sid, "person", 1, "0" * 32, True, ())))
+    zs.put(keys.critique(sid, "mallory"), encode(CritiqueMsg(sid, "mallory", 1, digest, True, ())))
+    nosuch = encode(CritiqueMsg("nosuch", "x", 1, digest, True, ()))
+    zs.put(keys.critique("nosuch", "x"), nosuch)
     deadline = time.monotonic() + 10.0
     while "unknown session nosuch" not in procs.log("planner"):
         assert time.monotonic() < deadline, procs.log("planner")[-2000:]
@@ -199,7 +205,9 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     assert "v must be 1, got 0" in planner_log
     assert "99 labels for a candidate of" in planner_log
     assert "iteration 5 while awaiting 1: stale" in planner_log
-    assert "session 'other' put on the key of" in planner_log
+    assert "critique of 'other' by 'person' put on the key of" in planner_log
+    assert f"digest {'0' * 32} is not that of candidate 1" in planner_log
+    assert f"refused a critique of session {sid} from mallory: its critic is person" in planner_log
     assert oracle_log.count("dropped a put on") >= 3, oracle_log[-2000:]
     assert "must be finite" in oracle_log and "contiguous from 0 to 4" in oracle_log
 
@@ -222,6 +230,8 @@ def test_console_critic_late_killed_and_restarted(
         "clients.cli",
         "critic",
         "console",
+        "--id",
+        "person",
         "--session",
         sid,
         "--out",
