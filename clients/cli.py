@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "clients.router_cmd",
     "clients.critic_cmd",
     "clients.solve_cmd",
+    "clients.secure_cmd",
     "clients.demo_cmd",
 )
 
@@ -38,9 +39,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the `blind` console script."""
+    """Entry point of the `blind` console script; a system it cannot reach is one clear line
+    and exit code 2, not a traceback."""
+    from services.zenoh_config import RemoteError
+
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except RemoteError as err:
+        print(f"blind {args.command}: {err}", file=sys.stderr, flush=True)
+        return 2
 
 
 if __name__ == "__main__":

@@ -107,6 +107,8 @@ class SessionRun:
     request: SolveRequest
     critic: RemoteCritic
     started: float
+    #: the session's status queryable, declared by this planner alone (the owner answers)
+    status: zenoh.Queryable | None = None
     result: ResultMsg | None = None
     finished: float = 0.0
 
@@ -126,20 +128,21 @@ class PlannerService:
         self._count = 0
 
     def declare(self) -> list[object]:
-        """Declare the solve and status queryables and the critique subscriber."""
+        """Declare the solve queryable and the critique subscriber (each session's status
+        queryable is declared with the session)."""
         return [
             self.session.declare_queryable(self.keys.solve(self.ident), self._on_solve),
-            self.session.declare_queryable(self.keys.session("*", "status"), self._on_status),
             self.session.declare_subscriber(self.keys.critique("*", "*"), self._on_critique),
         ]
 
     def _on_solve(self, query_: zenoh.Query) -> None:
         reply_with(query_, lambda: self.start(query_), "solve")
 
-    def _on_status(self, query_: zenoh.Query) -> None:
-        reply_with(
-            query_, lambda: self.status(self.keys.session_of(str(query_.key_expr))), "status"
-        )
+    def _status_queryable(self, sid: str) -> zenoh.Queryable:
+        def answer(query_: zenoh.Query) -> None:
+            reply_with(query_, lambda: self.status(sid), "status")
+
+        return self.session.declare_queryable(self.keys.session(sid, "status"), answer)
 
     def _on_critique(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -221,7 +224,9 @@ class PlannerService:
                 self.cfg.critic,
                 self.stop,
             )
-            self.runs[sid] = SessionRun(request, critic, time.monotonic())
+            self.runs[sid] = SessionRun(
+                request, critic, time.monotonic(), self._status_queryable(sid)
+            )
         thread = threading.Thread(target=self._serve, args=(sid,), name=sid, daemon=True)
         self._threads.append(thread)
         thread.start()
@@ -250,7 +255,7 @@ class PlannerService:
         for sid in [
             s for s, r in self.runs.items() if r.result and now - r.finished > self.cfg.keep
         ]:
-            del self.runs[sid]
+            self.runs.pop(sid).status.undeclare()
 
     def _serve(self, sid: str) -> None:
         """Run one session to its end and put its result; never raises."""
@@ -360,6 +365,9 @@ class PlannerService:
         self.stop.set()
         for thread in self._threads:
             thread.join(timeout)
+        with self._lock:
+            for run in self.runs.values():
+                run.status.undeclare()
 
 
 def serve(

@@ -139,6 +139,12 @@ def open_session(cfg: ZenohCfg) -> Iterator[zenoh.Session]:
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         session = zenoh.open(build_config(cfg))
+    except zenoh.ZError as err:  # the same text for every cause; zenoh's log has the reason
+        where = ", ".join(cfg.connect) or (cfg.config_file or "the configured endpoints")
+        raise RemoteError(
+            f"cannot join the system through {where} ({err}); is the router or peer up, and do "
+            "the credentials and certificates match?"
+        ) from None
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     try:

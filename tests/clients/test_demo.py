@@ -1,4 +1,5 @@
-"""`blind demo --json`: three service processes solve the nominal Box, report, and all stop."""
+"""`blind demo --json`: three service processes solve the nominal Box, report, and all stop; with
+`--secure` the same through a router with TLS, passwords and access control."""
 
 from __future__ import annotations
 
@@ -15,12 +16,14 @@ import pytest
 
 @pytest.mark.slow
 @pytest.mark.timeout(400)
+@pytest.mark.parametrize("secure", [False, True], ids=["peers", "secure"])
 def test_demo_solves_box_and_stops_everything(
-    tmp_path: Path, running_with: Callable[[str], list[int]]
+    tmp_path: Path, running_with: Callable[[str], list[int]], secure: bool
 ) -> None:
     out = tmp_path / "demo"
+    extra = ["--secure"] if secure else []
     done = subprocess.run(
-        [sys.executable, "-m", "clients.cli", "demo", "--json", "--out", str(out)],
+        [sys.executable, "-m", "clients.cli", "demo", "--json", "--out", str(out), *extra],
         capture_output=True,
         text=True,
         timeout=380,
@@ -38,6 +41,8 @@ def test_demo_solves_box_and_stops_everything(
     assert "services exited with" not in done.stdout, done.stdout
     assert summary["accepted"], f"Box nominal not solved: {summary['status']}"
     assert done.returncode == 0 and 1 <= summary["teaching_effort"] <= 20
+    assert summary["secure"] is secure
+    assert ("secure router on tls/" in done.stdout) is secure, done.stdout
 
     from sim_scenes.ground_truth import GroundTruth
     from sim_scenes.scene import make_scene

@@ -51,11 +51,11 @@ class System:
         self.last: dict[str, CandidateMsg] = {}
         self.subscribers: list[zenoh.Subscriber] = []
 
-    def errors(self, key: str, payload: bytes | None) -> list[str]:
+    def errors(self, key: str, payload: bytes | None, timeout: float = 10.0) -> list[str]:
         """Replies of a get on key: the error texts, or "ok" for a normal reply."""
         return [
             "ok" if r.ok is not None else r.err.payload.to_string()
-            for r in self.session.get(key, payload=payload, timeout=10.0)
+            for r in self.session.get(key, payload=payload, timeout=timeout)
         ]
 
     def start(self, request: SolveRequest) -> str:
@@ -152,7 +152,8 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     assert "method must be one of" in system.errors(solve, tampered(good, method="magic"))[0]
     assert "budget and seed must be >= 0" in system.errors(solve, tampered(good, budget=-1))[0]
     assert "seed must be an integer" in system.errors(solve, tampered(good, seed=math.nan))[0]
-    assert "has no session 'nosuch'" in system.errors(keys.session("nosuch", "status"), None)[0]
+    # a session's status is answered by its owner alone: nobody answers for an unknown one
+    assert system.errors(keys.session("nosuch", "status"), None, timeout=2.0) == []
 
     execute = keys.world(WORLD, "execute")
     joints = query(zs, keys.world(WORLD, "problem"), ProblemMsg).joint_names

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from clients.cli_args import add_zenoh_args, cfg_from_args
+from services.access import Identity, client_config, router_config
 from services.zenoh_config import (
     ANY_LOOPBACK,
     DEFAULT_ENDPOINT,
@@ -63,3 +64,54 @@ def test_alive_reports_missing_processes() -> None:
     cfg = ZenohCfg(listen=(), connect=(), prefix="lonely")
     with open_session(cfg) as session, pytest.raises(RemoteError, match="no lonely/alive/planner"):
         alive(session, Keys("lonely"), "planner", "*", timeout=0.1)
+
+
+SECURE = DEPLOY.parent / "secure"
+ROSTER = [
+    Identity("world", "box0"),
+    Identity("planner", "p1"),
+    Identity("critic", "oracle"),
+    Identity("critic", "alice"),
+    Identity("solve", "alice"),
+]
+
+
+def _json5(path: Path) -> dict:
+    lines = path.read_text().splitlines()
+    return json.loads("".join(line for line in lines if not line.startswith("//")))
+
+
+def test_the_secure_deploy_files_are_what_blind_secure_init_writes() -> None:
+    """deploy/secure holds the example deployment's files, each loadable by zenoh and equal to
+    what services.access makes for that roster (so the examples cannot drift from the code)."""
+    folder = "/etc/blind/secure"
+    router = router_config(
+        "blind",
+        ROSTER,
+        "tls/0.0.0.0:7447",
+        f"{folder}/ca.pem",
+        f"{folder}/router.pem",
+        f"{folder}/router.key",
+        f"{folder}/credentials.txt",
+    )
+    assert _json5(SECURE / "router.json5") == router
+    for who in ROSTER:
+        path = SECURE / f"{who.user}.json5"
+        client = client_config(
+            who,
+            "PASSWORD-FROM-credentials.txt",
+            "tls/ROUTER_HOST:7447",
+            f"{folder}/ca.pem",
+            f"{folder}/{who.user}.pem",
+            f"{folder}/{who.user}.key",
+        )
+        assert _json5(path) == client
+    for path in SECURE.glob("*.json5"):
+        build_config(ZenohCfg(config_file=str(path), mode=None))
+
+
+def test_identities_are_a_role_and_an_id() -> None:
+    assert Identity.parse("critic:alice").user == "critic.alice"
+    for bad in ("alice", "admin:alice", "critic:a/b"):
+        with pytest.raises(ValueError, match=r"role must be|is role:id|id must match"):
+            Identity.parse(bad)
