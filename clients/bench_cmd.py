@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from clients import bench_transport
+
 #: methods of `blind bench trajopt`, in the order they are printed
 METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
 #: guidance targets taken from a collision-free trajectory
@@ -203,3 +205,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     trajopt.add_argument("--seed", type=int, default=0, help="seed of the random initialisations")
     trajopt.add_argument("--json", action="store_true", help="one JSON object on stdout")
     trajopt.set_defaults(func=bench_trajopt)
+    bench_transport.register(commands)
