@@ -12,6 +12,7 @@ def test_every_subcommand_is_registered():
     parser = build_parser()
     (subparsers,) = [a for a in parser._actions if a.dest == "command"]
     expected = {"scene", "bench", "eval", "world", "planner", "router", "critic", "solve", "demo"}
+    expected.add("secure")
     assert set(subparsers.choices) == expected
 
 
