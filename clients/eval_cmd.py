@@ -6,6 +6,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from clients.eval_pool import Engine
 
 
 def parse_variations(text: str) -> tuple[int, ...]:
@@ -89,6 +93,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--planners", type=int, help="with --via zenoh: planner processes")
     parser.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="in-process episodes run in this machine's worker processes (default) or on the "
+        "workers of a running Dask cluster (--scheduler)",
+    )
+    parser.add_argument("--scheduler", help="with --engine dask: the scheduler's address")
+    parser.add_argument(
         "--check",
         type=Path,
         metavar="RECORDS",
@@ -153,7 +165,7 @@ def main(args: argparse.Namespace) -> int:
 
             result = run_zenoh_evaluation(cfg, ZenohEvalCfg(**_given(args, planners="planners")))
         else:
-            result = run_evaluation(cfg)
+            result = run_evaluation(cfg, _engine(args, cfg.workers))
     except ValueError as err:
         print(f"blind eval: {err}", file=sys.stderr)
         return 2
@@ -183,6 +195,19 @@ def main(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _engine(args: argparse.Namespace, workers: int) -> Engine:
+    """The engine the options name; ValueError when dask lacks its scheduler."""
+    from clients.eval_pool import DaskEngine, LocalEngine
+
+    if args.engine == "dask":
+        if not args.scheduler:
+            raise ValueError("--engine dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+        return DaskEngine(args.scheduler)
+    if args.scheduler:
+        raise ValueError("--scheduler is for --engine dask")
+    return LocalEngine(workers)
 
 
 def _check(args: argparse.Namespace, selected: dict[str, tuple | None]) -> int:

@@ -1,6 +1,7 @@
-"""The evaluation's jobs run in worker processes (or in this one), each outcome recorded as it
-finishes: a record appended to a log, a crash to the errors file.
-"""
+"""Where the evaluation's jobs run (an `Engine`: this machine's worker processes, or a Dask
+cluster), each outcome recorded as it finishes: a record appended to a log, a crash to the
+errors file. The engine decides only where a job runs, never what it computes: every episode is
+seeded by itself, so the records are the same on every engine."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ import json
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from tqdm import tqdm
 
@@ -33,25 +34,64 @@ def _attempt(job: Callable[[Any, EvalCfg], dict], item: Any, cfg: EvalCfg) -> di
         }
 
 
-def _execute(
-    job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
-) -> Iterator[dict[str, Any]]:
-    """Outcomes of job(item, cfg) as they finish, from cfg.workers processes (or this one)."""
-    if cfg.workers == 1 or len(items) <= 1:
-        for item in items:
-            yield _attempt(job, item, cfg)
-        return
-    pool = ProcessPoolExecutor(
-        max_workers=min(cfg.workers, len(items)), mp_context=get_context("spawn")
-    )
-    try:
-        pending = {pool.submit(_attempt, job, item, cfg) for item in items}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                yield future.result()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+class Engine(Protocol):
+    """Where the evaluation's jobs run: this machine's worker processes, or a cluster."""
+
+    def run(
+        self, job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
+    ) -> Iterator[dict[str, Any]]:
+        """Outcomes of job(item, cfg) (see `_attempt`), as they finish."""
+        ...
+
+
+@dataclass(frozen=True)
+class LocalEngine:
+    """Spawned worker processes of this machine (one: the jobs run in this process)."""
+
+    workers: int
+
+    def run(
+        self, job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
+    ) -> Iterator[dict[str, Any]]:
+        """Outcomes of the jobs, from `workers` processes (or this one)."""
+        if self.workers == 1 or len(items) <= 1:
+            for item in items:
+                yield _attempt(job, item, cfg)
+            return
+        pool = ProcessPoolExecutor(
+            max_workers=min(self.workers, len(items)), mp_context=get_context("spawn")
+        )
+        try:
+            pending = {pool.submit(_attempt, job, item, cfg) for item in items}
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    yield future.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+@dataclass(frozen=True)
+class DaskEngine:
+    """The workers of a running Dask distributed cluster (its scheduler's address). They must
+    import this package and see the evaluation's output folder (one machine, or a shared
+    filesystem): records are written here, experience graphs where the workers plan them."""
+
+    scheduler: str
+
+    def run(
+        self, job: Callable[[Any, EvalCfg], dict], items: Sequence[Any], cfg: EvalCfg
+    ) -> Iterator[dict[str, Any]]:
+        """Outcomes of the jobs, from the cluster's workers, as they finish."""
+        from distributed import Client, as_completed
+
+        with Client(self.scheduler) as client:
+            futures = [client.submit(_attempt, job, item, cfg, pure=False) for item in items]
+            try:
+                for future in as_completed(futures):
+                    yield future.result()
+            finally:
+                client.cancel(futures)
 
 
 def record_outcomes(
@@ -81,6 +121,7 @@ def run_jobs(
     cfg: EvalCfg,
     log: Path,
     bar: tqdm,
+    engine: Engine,
 ) -> list[dict]:
-    """Run the jobs in the worker pool, recording each outcome as it finishes."""
-    return record_outcomes(_execute(job, items, cfg), log, cfg, bar, job.__name__)
+    """Run the jobs on the engine, recording each outcome as it finishes."""
+    return record_outcomes(engine.run(job, items, cfg), log, cfg, bar, job.__name__)

@@ -29,7 +29,7 @@ from clients.eval_plan import (
     method_cfg,
     plan_episodes,
 )
-from clients.eval_pool import run_jobs
+from clients.eval_pool import Engine, LocalEngine, run_jobs
 from clients.eval_worlds import (
     EXPERIENCE_LOG,
     PreparedWorld,
@@ -177,18 +177,18 @@ class EvalResult:
     wall_time: float
 
 
-def run_evaluation(cfg: EvalCfg) -> EvalResult:
+def run_evaluation(cfg: EvalCfg, engine: Engine | None = None) -> EvalResult:
     """Run the episodes of cfg not yet in its records, then write the report from all of them."""
     from clients.eval_report import write_report
 
     start = time.perf_counter()
-    records, errors, ran, skipped = run_planned(cfg, plan_episodes(cfg))
+    records, errors, ran, skipped = run_planned(cfg, plan_episodes(cfg), engine)
     summary = write_report(records, cfg.tasks, cfg.methods, cfg.out)
     return EvalResult(records, summary, errors, ran, skipped, time.perf_counter() - start)
 
 
 def run_planned(
-    cfg: EvalCfg, planned: Sequence[Episode]
+    cfg: EvalCfg, planned: Sequence[Episode], engine: Engine | None = None
 ) -> tuple[tuple[dict, ...], tuple[dict, ...], int, int]:
     """Run the planned episodes not yet in cfg's records: (records in plan order, errors, episodes
     run now, episodes skipped as their G_exp build raised).
@@ -196,6 +196,7 @@ def run_planned(
     First the experience graphs of the worlds that graph methods still need are planned, one
     world per worker, so that no two workers plan the same one.
     """
+    engine = engine or LocalEngine(cfg.workers)
     cfg.out.mkdir(parents=True, exist_ok=True)
     path = cfg.out / RECORDS_FILE
     done = load_records(path, planned, cfg)
@@ -210,14 +211,14 @@ def run_planned(
     worlds = [w for w in worlds if not experience_planned(cfg, *w)]
     bars = {"disable": not cfg.progress, "dynamic_ncols": True}
     with tqdm(total=len(worlds), unit="G_exp", desc="experience graphs", **bars) as bar:
-        errors = run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar)
+        errors = run_jobs(build_experience_file, worlds, cfg, cfg.out / EXPERIENCE_LOG, bar, engine)
     no_graph = {tuple(e["item"]) for e in errors}
     runnable = [
         e for e in todo if not (e.method in graph_methods and (e.task, e.variation) in no_graph)
     ]
     initial = len(planned) - len(todo)
     with tqdm(total=len(planned), initial=initial, unit="episode", desc="episodes", **bars) as bar:
-        errors += run_jobs(run_episode, runnable, cfg, path, bar)
+        errors += run_jobs(run_episode, runnable, cfg, path, bar, engine)
     done = load_records(path, planned, cfg)
     records = tuple(done[e.key] for e in planned if e.key in done)
     return records, tuple(errors), len(runnable), len(todo) - len(runnable)
