@@ -1,7 +1,8 @@
 """What the console critic shows a person and how it reads their answers (no terminal I/O here).
 
-Segments are numbered from 1 on screen. Answers: `accept`; `bad 2-4 7` (those bad, the rest
-good); `good 1 3` (those good, the rest bad); `show N`; `help`.
+Segments are numbered from 1 on screen, as in the table and the pictures. The answers are listed
+in `HELP`; a verdict names each segment at most once, and with one word (`bad` or `good`), so
+that what is sent is exactly what was typed.
 """
 
 from __future__ import annotations
@@ -14,13 +15,20 @@ from scipy.spatial import cKDTree
 from blind_engine.map.occupancy import UNKNOWN, OccupancyGrid
 
 HELP = """\
-Answers:
-  accept          approve the candidate for execution
+Answers (segments are numbered from 1, as in the table and the picture):
+  accept (a)      approve the candidate for execution
   bad 2-4 7       segments 2, 3, 4 and 7 are bad, every other one is good
   good 1 3        segments 1 and 3 are good, every other one is bad
   show N          the waypoints of segment N
-  help            this text
-Segments are numbered from 1, as in the table."""
+  help (h, ?)     this text
+Segment lists: numbers and ranges LOW-HIGH, separated by spaces or commas (bad 2-4,7 is the
+same as bad 2-4 7). Name each segment once and use one word per answer: good 1 1 or bad 2-4 3
+(3 twice) and bad 1 good 2 are refused. Before anything is sent the console repeats the verdict
+it read: type yes to send it or undo to take it back and answer again."""
+
+
+#: how to write a segment list, for the error messages
+HINT = "write each segment once, like bad 2-4 7 (type help for more)"
 
 
 class AnswerError(ValueError):
@@ -123,23 +131,26 @@ def format_segment(
 
 
 def _segments(words: list[str], n_segments: int) -> set[int]:
-    """1-based segment numbers from words like `2-4` and `7`; AnswerError on anything else."""
+    """1-based segment numbers from words like `2-4`, `7` and `2-4,7`; AnswerError on anything
+    else, on a segment named twice, and on a second verdict word."""
     chosen: set[int] = set()
-    for word in words:
-        for part in word.split(","):
-            if not part:
-                continue
-            low, sep, high = part.partition("-")
-            if not (low.isdigit() and (not sep or high.isdigit())):
-                raise AnswerError(f"cannot read {part!r}: write segment numbers like 2-4 7")
-            first, last = int(low), int(high) if sep else int(low)
-            if not 1 <= first <= last <= n_segments:
-                raise AnswerError(
-                    f"{part!r} is not a segment range within 1-{n_segments} (low before high)"
-                )
-            chosen.update(range(first, last + 1))
+    for part in " ".join(words).replace(",", " ").split():
+        if part in ("bad", "good"):
+            raise AnswerError(f"one verdict word per answer, got a second {part!r}: {HINT}")
+        low, sep, high = part.partition("-")
+        if not (low.isdigit() and (not sep or high.isdigit())):
+            raise AnswerError(f"cannot read {part!r}: {HINT}")
+        first, last = int(low), int(high) if sep else int(low)
+        if not 1 <= first <= last <= n_segments:
+            raise AnswerError(
+                f"{part!r} is not a segment range within 1-{n_segments} (low before high)"
+            )
+        twice = sorted(chosen.intersection(range(first, last + 1)))
+        if twice:
+            raise AnswerError(f"segment {twice[0]} is named twice ({part!r} again): {HINT}")
+        chosen.update(range(first, last + 1))
     if not chosen:
-        raise AnswerError("name at least one segment, for example: bad 2-4 7")
+        raise AnswerError(f"name at least one segment: {HINT}")
     return chosen
 
 
@@ -163,3 +174,13 @@ def parse_answer(text: str, n_segments: int) -> Answer:
             return Show(int(rest[0]))
         raise AnswerError(f"show takes one segment number within 1-{n_segments}, got {rest}")
     raise AnswerError(f"cannot read {text.strip()!r}; type help for the answers")
+
+
+def parse_confirmation(text: str) -> bool:
+    """Read the answer to `send it?`: True for yes, False for undo; AnswerError otherwise."""
+    word = text.strip().lower()
+    if word in ("yes", "y"):
+        return True
+    if word in ("undo", "u", "no", "n"):
+        return False
+    raise AnswerError(f"type yes to send it, or undo to answer again (got {text.strip()!r})")

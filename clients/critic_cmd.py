@@ -1,6 +1,6 @@
-"""`blind critic oracle|console`: critics that review a planner's candidates over zenoh.
+"""`blind critic oracle|console|web`: critics that review a planner's candidates over zenoh.
 
-Both subscribe to `{p}/session/*/candidate`, review each candidate meant for them once, and put a
+Each reviews the candidates meant for it once through `clients.critic_loop.CriticLoop` and puts a
 `CritiqueMsg`; a candidate put again after its critique was lost gets the same critique again.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -23,8 +23,6 @@ from services.zenoh_config import Keys, RemoteError, open_session, stop_on_signa
 
 if TYPE_CHECKING:
     from blind_engine.loop.critique import Accept, Critique
-    from blind_engine.map.occupancy import OccupancyGrid
-    from sim_scenes.scene_spec import Scene
 
 log = logging.getLogger(__name__)
 
@@ -84,92 +82,69 @@ def run_oracle(args: argparse.Namespace) -> int:
             loop.close()
 
 
+def _checked(ident: str, what: str, command: str) -> str | None:
+    """The id of a --session or --world option, or None after saying why it is refused."""
+    from clients.critic_loop import checked_id
+
+    try:
+        return checked_id(ident, what)
+    except ValueError as err:
+        print(f"blind critic {command}: {err}", file=sys.stderr)
+        return None
+
+
 def run_console(args: argparse.Namespace) -> int:
     """A person's critic in the terminal for one session."""
-    from clients.console import (
-        HELP,
-        AnswerError,
-        Help,
-        Show,
-        format_segment,
-        format_table,
-        parse_answer,
-        segment_rows,
-    )
-    from clients.critic_loop import CriticLoop
-    from clients.world_view import world_view
-    from sim_scenes.pictures import draw_candidate
+    from clients.console_critic import ConsoleCfg, ConsoleCritic
 
+    sid = _checked(args.session, "session", "console")
+    if sid is None:
+        return 2
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(message)s")
     cfg = cfg_from_args(args)
     keys = Keys(cfg.prefix)
     stop = stop_on_signals()
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C must end input() too
-    worlds: dict[str, tuple[Scene | None, OccupancyGrid | None]] = {}
-
+    console_cfg = ConsoleCfg(**given(args, out="out", wait="wait"))
     with open_session(cfg) as session:
-
-        def review(msg: CandidateMsg) -> Accept | Critique | None:
-            from blind_engine.loop.critique import Accept, Critique
-
-            if msg.world not in worlds:
-                worlds[msg.world] = world_view(session, keys, msg.world)
-            scene, grid = worlds[msg.world]
-            rows = segment_rows(msg.ee_positions, msg.segment_steps, grid)
-            picture = draw_candidate(
-                Path(args.out) / f"{msg.session}-{msg.iteration:02d}.png",
-                f"session {msg.session}, candidate {msg.iteration}",
-                msg.trajectory,
-                msg.segment_steps,
-                msg.ee_positions,
-                scene,
-                grid,
-            )
-            print(
-                f"\ncandidate {msg.iteration} of at most {msg.budget} ({msg.method}, "
-                f"world {msg.world})\n{format_table(rows)}\npicture: {picture}"
-            )
-            n = len(rows)
-            while True:
-                try:
-                    text = input("critique> ")
-                except EOFError:
-                    stop.set()
-                    return None
-                try:
-                    answer = parse_answer(text, n)
-                except AnswerError as err:
-                    print(f"{err}")
-                    continue
-                if isinstance(answer, Help):
-                    print(HELP)
-                elif isinstance(answer, Show):
-                    print(
-                        format_segment(
-                            answer.index, msg.trajectory, msg.ee_positions, msg.segment_steps
-                        )
-                    )
-                else:
-                    return Accept() if answer.accept else Critique(answer.labels)
-
-        loop = CriticLoop(session, keys, args.id, args.session)
+        critic = ConsoleCritic(session, keys, args.id, sid, console_cfg, stop)
         token = session.liveliness().declare_token(keys.alive("critic", args.id))
-        print(
-            f"console critic {args.id} waiting for candidates of session {args.session}", flush=True
-        )
         try:
-            return loop.serve(review, stop, until_result=True)
-        except KeyboardInterrupt:
-            print("\nleft the session without answering")
-            return 130
+            if not critic.wait_until_alive():
+                return 0 if stop.is_set() else 2
+            print(f"console critic {args.id} waiting for candidates of session {sid}", flush=True)
+            return critic.run()
         finally:
             token.undeclare()
-            loop.close()
+
+
+def run_web(args: argparse.Namespace) -> int:
+    """The 3-D web page critic for one session, or for the sessions of one world."""
+    from clients.web_critic import WebCritic, WebCriticCfg
+    from clients.web_page import PageCfg
+
+    sid, world = args.session, args.world
+    if (sid or world) != _checked(sid or world, "session" if sid else "world", "web"):
+        return 2
+    logging.basicConfig(level=logging.INFO, format=f"%(asctime)s critic {args.id} %(message)s")
+    cfg = cfg_from_args(args)
+    keys = Keys(cfg.prefix)
+    stop = stop_on_signals()
+    page = PageCfg(**given(args, fps="fps"))
+    web_cfg = WebCriticCfg(page=page, **given(args, host="host", port="port"))
+    with open_session(cfg) as session:
+        critic = WebCritic(session, keys, args.id, sid, world, web_cfg)
+        token = session.liveliness().declare_token(keys.alive("critic", args.id))
+        what = f"session {sid}" if sid else f"world {world} (critic {args.id})"
+        print(f"web critic for {what}: page at {critic.url}", flush=True)
+        try:
+            return critic.serve(stop)
+        finally:
+            token.undeclare()
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `blind critic oracle` and `blind critic console`."""
-    parser = subparsers.add_parser("critic", help="review candidates: oracle or console")
+    parser = subparsers.add_parser("critic", help="review candidates: oracle, console or web")
     roles = parser.add_subparsers(dest="critic_role", required=True, metavar="KIND")
     oracle = roles.add_parser("oracle", help="exact checker on a world's full geometry")
     oracle.add_argument("--world", required=True, help="id of the world whose candidates to review")
@@ -181,6 +156,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     oracle.set_defaults(func=run_oracle)
     console = roles.add_parser("console", help="a person's critic in this terminal")
     console.add_argument("--session", required=True, help="session id printed by blind solve")
-    console.add_argument("--out", default="out/console", help="folder for the pictures")
+    console.add_argument("--out", type=Path, help="folder for the pictures (default out/console)")
+    console.add_argument(
+        "--wait", type=float, help="seconds to wait for a session no planner knows (default 60)"
+    )
     add_zenoh_args(console, "console")
     console.set_defaults(func=run_console)
+    web = roles.add_parser("web", help="a 3-D page in the browser for people to critique on")
+    target = web.add_mutually_exclusive_group(required=True)
+    target.add_argument("--session", help="session id printed by blind solve")
+    target.add_argument("--world", help="every session on this world that names this critic")
+    web.add_argument("--host", help="address to serve the page on (default 127.0.0.1)")
+    web.add_argument("--port", type=int, help="port of the page (default 8080; 0: any free)")
+    web.add_argument(
+        "--fps", type=float, help="frames per second of the moving arm (default 10; 0: still)"
+    )
+    add_zenoh_args(web, "web")
+    web.set_defaults(func=run_web)

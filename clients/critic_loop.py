@@ -1,22 +1,26 @@
-"""The critic's side of the protocol: receive a session's candidates on a zenoh thread, review
-each once on the caller's thread, put the critique, and put it again when the candidate is
-repeated (its critique was lost). The oracle and the console critics run on it."""
+"""The critic's side of the protocol, shared by every critic (oracle, console, web page).
+
+`CriticLoop` receives a session's candidates and results on a zenoh thread and hands each new
+candidate out once (`poll`); `send` puts a critique (the one place critiques are put) and keeps it,
+so that when the planner puts the candidate again (its critique was lost) `poll` puts the same
+critique again. Nothing here blocks on a person: a UI polls between its own events.
+"""
 
 from __future__ import annotations
 
 import logging
 import queue
+import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from services.messages import CandidateMsg, CritiqueMsg, ResultMsg
-from services.wire import MessageError, decode, encode
+from services.messages import CandidateMsg, CritiqueMsg, ResultMsg, StatusMsg
+from services.wire import ID_PATTERN, MessageError, decode, encode
 from services.zenoh_config import Keys, RemoteError, query
 
 if TYPE_CHECKING:
-    import threading
-
     import zenoh
 
     from blind_engine.loop.critique import Accept, Candidate, Critique
@@ -26,6 +30,10 @@ log = logging.getLogger(__name__)
 #: a review of one candidate: a verdict, or None to leave it unanswered (not ours, or the person
 #: left)
 Review = Callable[[CandidateMsg], "Accept | Critique | None"]
+
+
+class AnsweredError(RuntimeError):
+    """A critique was sent for a candidate that has one already."""
 
 
 def wait_query(
@@ -43,65 +51,142 @@ def wait_query(
             stop.wait(0.5)
 
 
+def verdict_text(labels: tuple[bool, ...]) -> str:
+    """A verdict in words with the critics' 1-based numbers: `accept`, or `bad 2 3; good 1 4`."""
+    if not labels:
+        return "accept"
+    bad = " ".join(str(k + 1) for k, good in enumerate(labels) if not good) or "none"
+    good = " ".join(str(k + 1) for k, good in enumerate(labels) if good) or "none"
+    return f"bad {bad}; good {good}"
+
+
 class CriticLoop:
-    """Receives candidates on a zenoh thread; reviews them one at a time on the caller's thread."""
+    """Candidates and results of `sessions` (a session id or `*`), each new candidate once."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, critic_id: str, sessions: str) -> None:
-        """Review candidates of `sessions` (a session id or `*`)."""
         self.session = session
         self.keys = keys
         self.critic_id = critic_id
         self.inbox: queue.Queue[tuple[float, CandidateMsg | ResultMsg]] = queue.Queue()
+        self._lock = threading.Lock()
         #: critique sent per (session, iteration), and when
-        self.answered: dict[tuple[str, int], tuple[float, bytes]] = {}
+        self._answered: dict[tuple[str, int], tuple[float, bytes]] = {}
+        #: highest iteration handed out per session
+        self._latest: dict[str, int] = {}
         self._subs = [
             session.declare_subscriber(keys.session(sessions, "candidate"), self._on_candidate),
             session.declare_subscriber(keys.session(sessions, "result"), self._on_result),
         ]
 
     def _on_candidate(self, sample: zenoh.Sample) -> None:
-        try:
-            self.inbox.put((time.monotonic(), decode(CandidateMsg, sample.payload.to_bytes())))
-        except MessageError as err:
-            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+        self._receive(sample, CandidateMsg)
 
     def _on_result(self, sample: zenoh.Sample) -> None:
-        try:
-            self.inbox.put((time.monotonic(), decode(ResultMsg, sample.payload.to_bytes())))
-        except MessageError as err:
-            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+        self._receive(sample, ResultMsg)
 
-    def serve(self, review: Review, stop: threading.Event, until_result: bool = False) -> int:
-        """Review candidates until stop is set (or, with until_result, the first result)."""
-        while not stop.is_set():
+    def _receive(self, sample: zenoh.Sample, cls: type[CandidateMsg | ResultMsg]) -> None:
+        try:
+            msg = decode(cls, sample.payload.to_bytes())
+            sid = self.keys.session_of(str(sample.key_expr))
+            if msg.session != sid:
+                raise MessageError(f"session {msg.session!r} put on the key of {sid!r}")
+        except (MessageError, ValueError) as err:
+            log.warning("dropped a put on %s: %s", sample.key_expr, err)
+            return
+        self.inbox.put((time.monotonic(), msg))
+
+    def poll(self, timeout: float) -> CandidateMsg | ResultMsg | None:
+        """The next candidate not handed out before, or a result; None after timeout seconds.
+
+        A candidate put again after its critique was sent gets that critique again; a repeat of
+        one not answered yet, or of an earlier iteration, is skipped.
+        """
+        deadline = time.monotonic() + timeout
+        while True:
             try:
-                received, item = self.inbox.get(timeout=0.2)
+                received, item = self.inbox.get(timeout=max(0.0, deadline - time.monotonic()))
             except queue.Empty:
-                continue
+                return None
             if isinstance(item, ResultMsg):
-                if until_result:
-                    print(f"session {item.session} ended: {item.status}", flush=True)
-                    return 0 if item.success else 1
-                continue
-            key = (item.session, item.iteration)
-            if key not in self.answered:
-                verdict = review(item)
-                if verdict is None:
+                with self._lock:
+                    self._latest.pop(item.session, None)
+                    for key in [k for k in self._answered if k[0] == item.session]:
+                        del self._answered[key]
+                return item
+            with self._lock:
+                latest = self._latest.get(item.session, 0)
+                answered = self._answered.get((item.session, item.iteration))
+                if item.iteration < latest or (answered is None and item.iteration == latest):
                     continue
-                labels = getattr(verdict, "labels", ())
-                critique = CritiqueMsg(
-                    item.session, self.critic_id, item.iteration, not labels, labels
-                )
-                self.answered[key] = (time.monotonic(), encode(critique))
-            elif received < self.answered[key][0]:
-                continue  # put again while we were reviewing it: answered already
-            self.session.put(self.keys.session(item.session, "critique"), self.answered[key][1])
+                if answered is None:
+                    self._latest[item.session] = item.iteration
+                    return item
+            if received >= answered[0]:  # not a put that came while we were answering
+                self.session.put(self.keys.session(item.session, "critique"), answered[1])
+
+    def send(self, msg: CandidateMsg, verdict: Accept | Critique) -> CritiqueMsg:
+        """Put the critique of a candidate; AnsweredError if it was answered already."""
+        from blind_engine.loop.critique import Accept
+
+        labels = () if isinstance(verdict, Accept) else tuple(verdict.labels)
+        critique = CritiqueMsg(msg.session, self.critic_id, msg.iteration, not labels, labels)
+        payload = encode(critique)
+        with self._lock:
+            if (msg.session, msg.iteration) in self._answered:
+                raise AnsweredError(f"candidate {msg.iteration} of {msg.session} has a critique")
+            self._answered[(msg.session, msg.iteration)] = (time.monotonic(), payload)
+        self.session.put(self.keys.session(msg.session, "critique"), payload)
+        return critique
+
+    def serve(self, review: Review, stop: threading.Event) -> int:
+        """Review each candidate on this thread until stop is set (the oracle's loop)."""
+        while not stop.is_set():
+            item = self.poll(0.2)
+            if isinstance(item, CandidateMsg):
+                verdict = review(item)
+                if verdict is not None:
+                    self.send(item, verdict)
         return 0
 
     def close(self) -> None:
         """Undeclare the subscribers."""
         for sub in self._subs:
             sub.undeclare()
+
+
+@dataclass(frozen=True)
+class SessionState:
+    """What the planners say of a session: `running`, `finished` (with its result), `unknown`
+    (a planner answered that it has no such session) or `silent` (no planner answered)."""
+
+    state: str
+    #: the planner's words for unknown and silent, empty otherwise
+    reason: str = ""
+    #: last candidate shown, 0 before the first
+    iteration: int = 0
+    result: ResultMsg | None = None
+
+    @property
+    def alive(self) -> bool:
+        """Whether a planner runs or ran the session."""
+        return self.state in ("running", "finished")
+
+
+def session_state(session: zenoh.Session, keys: Keys, sid: str, timeout: float) -> SessionState:
+    """Ask the planners for session sid's status (`{p}/session/{sid}/status`)."""
+    try:
+        status = query(session, keys.session(sid, "status"), StatusMsg, timeout=timeout)
+    except RemoteError as err:
+        said = str(err).partition(": ")[2]
+        return SessionState("silent" if "no reply" in said else "unknown", said)
+    return SessionState(status.state, "", status.iteration, status.result)
+
+
+def checked_id(ident: str, what: str) -> str:
+    """ident if it is one key chunk (docs/protocol.md); ValueError naming `what` otherwise."""
+    if not ID_PATTERN.fullmatch(ident):
+        raise ValueError(f"{what} id must match {ID_PATTERN.pattern}, got {ident!r}")
+    return ident
 
 
 def to_candidate(msg: CandidateMsg) -> Candidate:
@@ -111,3 +196,26 @@ def to_candidate(msg: CandidateMsg) -> Candidate:
     return Candidate(
         msg.iteration, msg.trajectory, tuple(map(tuple, msg.segment_steps)), msg.ee_positions
     )
+
+
+class SessionWatch:
+    """The status of one session, asked for every `period` seconds on a thread of its own, so
+    that a critic learns of an end it missed, or of a planner that vanished, without blocking."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, sid: str, period: float) -> None:
+        self._ask = lambda: session_state(session, keys, sid, timeout=min(period, 5.0))
+        self._period = period
+        self._stop = threading.Event()
+        self.latest: SessionState | None = None
+        self._thread = threading.Thread(target=self._run, name=f"status-{sid}", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.latest = self._ask()
+            self._stop.wait(self._period)
+
+    def close(self) -> None:
+        """Stop asking."""
+        self._stop.set()
+        self._thread.join(10.0)

@@ -31,6 +31,11 @@ VIEWS: tuple[tuple[str, int, int], ...] = (("side (x-z)", 0, 2), ("top (x-y)", 0
 _AXIS_NAMES = "xyz"
 
 
+def segment_colour(k: int) -> tuple[float, float, float]:
+    """RGB in [0, 1] of segment k (0-based), the same in every picture and on the web page."""
+    return tuple(float(c) for c in matplotlib.colormaps["tab10"](k % 10)[:3])
+
+
 def corners(half: np.ndarray, pose: np.ndarray, cylinder: bool = False) -> np.ndarray:
     """World points (n, 3) outlining a box (8 corners) or a z-cylinder (two 24-gons)."""
     if cylinder:
@@ -154,7 +159,7 @@ def _draw_view(
 def _legend_below(fig: plt.Figure, axes: np.ndarray) -> None:
     """One legend for both views, under them, outside the data."""
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=7)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 8), fontsize=7)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -198,7 +203,6 @@ def draw_candidate(
     segment boundary, over the world (when its scene is known) and the observed voxels."""
     fig, axes = plt.subplots(1, 2, figsize=(14, 7.5))
     steps = np.asarray(segment_steps, dtype=int)
-    colours = plt.get_cmap("tab10")
     for ax, (name, h, v) in zip(axes, VIEWS, strict=True):
         if scene is not None:
             _draw_world(ax, scene, grid, h, v)
@@ -206,19 +210,20 @@ def draw_candidate(
         else:
             _draw_voxels(ax, grid, h, v)
         for k, (a, b) in enumerate(steps):
-            colour = colours(k % 10)
+            colour = segment_colour(k)
             seg = ee_positions[a : b + 1]
             ax.plot(seg[:, h], seg[:, v], "-o", ms=2, color=colour, label=f"segment {k + 1}")
             mid = seg[len(seg) // 2]
             ax.annotate(str(k + 1), (mid[h], mid[v]), fontsize=9, weight="bold", color=colour)
         if scene is not None:
-            for t in sorted({0, *steps[:, 1].tolist()}):
+            for n, t in enumerate(sorted({0, *steps[:, 1].tolist()})):
                 arm = arm_points(scene, trajectory[t])
-                ax.plot(arm[:, h], arm[:, v], "-", color="0.35", linewidth=0.8, alpha=0.6)
+                label = "arm at segment boundaries" if n == 0 else None
+                ax.plot(arm[:, h], arm[:, v], "-", color="0.35", lw=0.8, alpha=0.6, label=label)
         _finish_view(ax, h, v, name)
     _legend_below(fig, axes)
     fig.suptitle(
-        f"{title} (grey: the arm at segment boundaries; dashed: solids the camera cannot see)",
+        f"{title} (dashed and hatched: solids the camera cannot see; dots: observed voxels)",
         fontsize=9,
     )
     fig.tight_layout(rect=(0, 0.08, 1, 1))

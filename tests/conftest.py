@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+
+from tests.system import Processes, stopped
 
 
 def _running_with(text: str) -> list[int]:
@@ -26,3 +28,15 @@ def _running_with(text: str) -> list[int]:
 def running_with() -> Callable[[str], list[int]]:
     """The function giving the pids of processes whose command line holds a text."""
     return _running_with
+
+
+@pytest.fixture
+def processes(tmp_path: Path) -> Iterator[Processes]:
+    """Processes stopped at the end of the test, whatever happened."""
+    yield from stopped(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def module_processes(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Processes]:
+    """Processes shared by the tests of one module, stopped at its end."""
+    yield from stopped(tmp_path_factory.mktemp("processes"))

@@ -62,9 +62,14 @@ class FrameKinematics:
         jac = pin.getFrameJacobian(model, data, self._ee, pin.ReferenceFrame.LOCAL)
         return jac, pin.SE3(data.oMf[self._ee])
 
-    def joint_origins(self, q: np.ndarray) -> np.ndarray:
-        """Origins (njoints - 1, 3) of the joints, base to tip, and then the end effector (+1)."""
+    def joint_poses(self, q: np.ndarray) -> np.ndarray:
+        """Poses (njoints, 4, 4) of the joint frames at q, the universe (identity) first: the
+        frames the collision primitives are placed in (`GeometryObject.parentJoint`)."""
         model, data = self.robot.model, self._data
         pin.framesForwardKinematics(model, data, self.robot.to_pin(q))
-        joints = [data.oMi[j].translation for j in range(1, model.njoints)]
-        return np.array([*joints, data.oMf[self._ee].translation])
+        return np.array([data.oMi[j].homogeneous for j in range(model.njoints)])
+
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """Origins (njoints - 1, 3) of the joints, base to tip, and then the end effector (+1)."""
+        joints = self.joint_poses(q)[1:, :3, 3]
+        return np.array([*joints, self._data.oMf[self._ee].translation])

@@ -13,7 +13,7 @@ from clients.processes import free_port
 from services.zenoh_config import ZenohCfg, open_session
 
 if TYPE_CHECKING:
-    from conftest import Processes
+    from tests.system import Processes
 
 
 @pytest.mark.timeout(60)

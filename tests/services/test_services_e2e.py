@@ -6,7 +6,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 import signal
 import sys
 import time
@@ -19,63 +18,21 @@ import numpy as np
 import pexpect
 import pytest
 
-from clients.processes import free_port
 from services.messages import (
     CandidateMsg,
     CritiqueMsg,
     ExecuteReply,
     ExecuteRequest,
     ProblemMsg,
-    SolveReply,
     SolveRequest,
     StatusMsg,
 )
 from services.wire import Message, encode
-from services.zenoh_config import ANY_LOOPBACK, Keys, ZenohCfg, alive, open_session, query
+from services.zenoh_config import query
+from tests.system import WORLD, System, running_system
 
 if TYPE_CHECKING:
-    import zenoh
-    from conftest import Processes
-
-WORLD = "box0"
-
-
-class System:
-    """A world and a planner serving under a private prefix, and a zenoh session to reach them."""
-
-    def __init__(self, procs: Processes, hub: str, prefix: str, session: zenoh.Session) -> None:
-        self.procs, self.session, self.keys = procs, session, Keys(prefix)
-        self.common = ["--prefix", prefix, "--listen", ANY_LOOPBACK, "--connect", hub]
-        self.seen: dict[str, list[int]] = {}
-        self.subscribers: list[zenoh.Subscriber] = []
-
-    def errors(self, key: str, payload: bytes | None) -> list[str]:
-        """Replies of a get on key: the error texts, or "ok" for a normal reply."""
-        return [
-            "ok" if r.ok is not None else r.err.payload.to_string()
-            for r in self.session.get(key, payload=payload, timeout=10.0)
-        ]
-
-    def start(self, request: SolveRequest) -> str:
-        """Start a session and record the iterations of its candidates as they are put."""
-        sid = query(self.session, self.keys.solve("p1"), SolveReply, request).session
-        seen = self.seen.setdefault(sid, [])
-
-        def on(sample: zenoh.Sample) -> None:
-            seen.append(msgpack.unpackb(sample.payload.to_bytes())["iteration"])
-
-        key = self.keys.session(sid, "candidate")
-        self.subscribers.append(self.session.declare_subscriber(key, on))
-        return sid
-
-    def wait_candidates(self, sid: str, count: int, timeout: float) -> None:
-        """Wait until count candidates (puts and re-puts) of sid were seen; fail if it ended."""
-        deadline = time.monotonic() + timeout
-        while len(self.seen[sid]) < count:
-            assert time.monotonic() < deadline, f"only {self.seen[sid]} candidates of {sid}"
-            status = query(self.session, self.keys.session(sid, "status"), StatusMsg)
-            assert status.result is None, f"session {sid} ended: {status.result.status}"
-            time.sleep(0.5)
+    from tests.system import Processes
 
 
 @pytest.fixture(scope="module")
@@ -83,25 +40,7 @@ def system(
     module_processes: Processes, running_with: Callable[[str], list[int]]
 ) -> Iterator[System]:
     """`blind world` (Box, nominal) and `blind planner` as processes for the tests of this file."""
-    procs = module_processes
-    hub = f"tcp/127.0.0.1:{free_port()}"
-    prefix = f"blind-test-{os.getpid()}"
-    world = ["world", "--id", WORLD, "--task", "box", "--prefix", prefix, "--listen", hub]
-    planner = ["planner", "--id", "p1", "--repeat", "0.5", "--prefix", prefix]
-    procs.start("world", world)
-    procs.start("planner", [*planner, "--listen", ANY_LOOPBACK, "--connect", hub])
-    procs.wait_for("world", "ready", 120.0)
-    procs.wait_for("planner", "ready", 60.0)
-    with open_session(ZenohCfg(listen=(ANY_LOOPBACK,), connect=(hub,), prefix=prefix)) as zs:
-        system = System(procs, hub, prefix, zs)
-        alive(zs, system.keys, "planner", "p1", 30.0)
-        alive(zs, system.keys, "world", WORLD, 30.0)
-        yield system
-        for subscriber in system.subscribers:
-            subscriber.undeclare()
-    codes = procs.stop_all()
-    assert codes["world"] == codes["planner"] == 0, f"services did not stop cleanly: {codes}"
-    assert running_with(prefix) == [], "a process of the test system is still running"
+    yield from running_system(module_processes, running_with, ("--repeat", "0.5"))
 
 
 def tampered(message: Message, **fields: object) -> bytes:
@@ -208,15 +147,9 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     assert procs.stop_one("oracle") == 0
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(300)
-def test_console_critic_late_killed_and_restarted(
-    system: System, waiting: str, tmp_path: Path
-) -> None:
-    zs, keys, sid = system.session, system.keys, waiting
-    assert len(system.seen[sid]) >= 2, "the critic must come after the first candidate"
-
-    argv = [
+def console_argv(system: System, sid: str, *more: str) -> list[str]:
+    """The command line of `blind critic console` for session sid of the test system."""
+    return [
         sys.executable,
         "-m",
         "clients.cli",
@@ -224,10 +157,19 @@ def test_console_critic_late_killed_and_restarted(
         "console",
         "--session",
         sid,
-        "--out",
-        str(tmp_path),
+        *more,
         *system.common,
     ]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_console_critic_confirms_undoes_and_restarts(
+    system: System, waiting: str, tmp_path: Path
+) -> None:
+    zs, keys, sid = system.session, system.keys, waiting
+    assert len(system.seen[sid]) >= 2, "the critic must come after the first candidate"
+    argv = console_argv(system, sid, "--out", str(tmp_path))
     console = pexpect.spawn(argv[0], argv[1:], timeout=120, encoding="utf-8")
     try:
         console.expect("candidate 1 of at most 20")
@@ -235,12 +177,27 @@ def test_console_critic_late_killed_and_restarted(
         assert Path(console.match.group(1)).stat().st_size > 10_000
         console.expect("critique> ")
         console.sendline("help")
-        console.expect("Answers:")
+        console.expect("spaces or commas")
         console.sendline("bad 99")
         console.expect("within 1-")
+        console.sendline("good 1 1")
+        console.expect("segment 1 is named twice")
+        console.sendline("bad 1 good 2")
+        console.expect("one verdict word per answer")
         console.sendline("show 1")
         console.expect("segment 1: steps 0-")
+        console.sendline("bad 1,2")
+        console.expect(r"about to send for candidate 1: bad 1 2; good 3")
+        console.expect("send it\\? yes / undo> ")
+        console.sendline("maybe")
+        console.expect("type yes to send it, or undo")
+        console.sendline("undo")
+        console.expect("not sent: answer again")
+        console.expect("critique> ")
         console.sendline("bad 1")
+        console.expect("about to send for candidate 1: bad 1; good 2")
+        console.sendline("yes")
+        console.expect("sent for candidate 1: bad 1; good 2")
         console.expect("candidate 2 of at most 20")
         console.expect("critique> ")
         console.kill(signal.SIGKILL)
@@ -252,6 +209,8 @@ def test_console_critic_late_killed_and_restarted(
         console.expect("candidate 2 of at most 20")
         console.expect("critique> ")
         console.sendline("accept")
+        console.expect("about to send for candidate 2: accept")
+        console.sendline("y")
         console.expect(f"session {sid} ended: accepted")
         console.expect(pexpect.EOF)
     finally:
@@ -266,6 +225,41 @@ def test_console_critic_late_killed_and_restarted(
     assert run.steps > 0
     if any(contacts_along(status.result.trajectory)):  # accepted unseen: the walls stop it
         assert run.contacts and all(" x " in c for c in run.contacts), run.contacts
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(200)
+def test_console_shows_a_timeout_at_once_and_refuses_bad_sessions(
+    system: System, tmp_path: Path
+) -> None:
+    procs = system.procs
+    impatient = ["planner", "--id", "p2", "--critic-timeout", "6", "--repeat", "0.5"]
+    procs.start("planner2", [*impatient, *system.common])
+    procs.wait_for("planner2", "ready", 60.0)
+    sid = system.start(SolveRequest(WORLD, "person", "trajopt", 20, 0, ""), planner="p2")
+    argv = console_argv(system, sid, "--out", str(tmp_path))
+    console = pexpect.spawn(argv[0], argv[1:], timeout=60, encoding="utf-8")
+    try:
+        console.expect("critique> ")
+        started = time.monotonic()
+        console.expect(f"session {sid} ended: critic timed out", timeout=30)
+        assert time.monotonic() - started < 15, "the timeout was shown late"
+        console.expect(pexpect.EOF)
+    finally:
+        console.close(force=True)
+    assert console.exitstatus == 1
+    assert procs.stop_one("planner2") == 0
+
+    for sid, said in (
+        ("no/such", "session id must match"),
+        ("p1-99-abcdef", r"session p1-99-abcdef is not \(yet\) alive: .?planner p1 has no session"),
+    ):
+        argv = console_argv(system, sid, "--wait", "2")
+        refused = pexpect.spawn(argv[0], argv[1:], timeout=30, encoding="utf-8")
+        refused.expect(said)
+        refused.expect(pexpect.EOF)
+        refused.close()
+        assert refused.exitstatus == 2
 
 
 @pytest.mark.slow

@@ -50,3 +50,17 @@ def test_batched_poses_named_frames_and_joint_origins(frames: FrameKinematics) -
         frames.pose(qs[0], "nose")
     with pytest.raises(ValueError, match="finite joint values"):
         frames.pose(np.full(robot.dof, np.nan))
+
+
+def test_joint_poses_place_the_collision_primitives(frames: FrameKinematics) -> None:
+    robot = frames.robot
+    q = np.random.default_rng(6).uniform(robot.lower, robot.upper)
+    joints = frames.joint_poses(q)
+    assert joints.shape == (robot.model.njoints, 4, 4)
+    np.testing.assert_allclose(joints[0], np.eye(4))
+    model, collision = robot.model, robot.collision_model
+    geometry = collision.createData()
+    pin.updateGeometryPlacements(model, model.createData(), collision, geometry, robot.to_pin(q))
+    for k, obj in enumerate(collision.geometryObjects):
+        placed = joints[obj.parentJoint] @ obj.placement.homogeneous
+        np.testing.assert_allclose(placed, geometry.oMg[k].homogeneous, atol=1e-12)
