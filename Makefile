@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: test demo lint
+.PHONY: test demo lint chromium
 
 $(BIN)/blind: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,8 +15,13 @@ lint: $(BIN)/blind
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# The browser tests (marked browser) drive Debian's chromium through Playwright; CI and developers
+# are root, so it is installed here when it is missing.
+chromium:
+	command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+
 # pytest exits 5 when it collects no test; that must fail, so the exit code is passed through.
-test: lint
+test: lint chromium
 	$(BIN)/python -m pytest
 
 demo: $(BIN)/blind

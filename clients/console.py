@@ -24,7 +24,8 @@ Answers (segments are numbered from 1, as in the table and the picture):
 Segment lists: numbers and ranges LOW-HIGH, separated by spaces or commas (bad 2-4,7 is the
 same as bad 2-4 7). Name each segment once and use one word per answer: good 1 1 or bad 2-4 3
 (3 twice) and bad 1 good 2 are refused. Before anything is sent the console repeats the verdict
-it read: type yes to send it or undo to take it back and answer again."""
+it read: type yes to send it or undo to take it back and answer again. If the planner stops
+waiting for an answer (its critic timeout), the console says so at once and ends."""
 
 
 #: how to write a segment list, for the error messages

@@ -90,6 +90,13 @@ class WebCritic:
         self.loop = CriticLoop(session, keys, critic_id, sid or "*")
         self.server = viser.ViserServer(host=cfg.host, port=cfg.port, verbose=False)
         self.server.scene.set_up_direction("+z")
+        # lit by plain lights without shadows or an environment map: a frame costs a third as
+        # much, which keeps the page smooth on software rendering (measured with SwiftShader)
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.configure_default_lights(cast_shadow=False)
+        self.server.scene.add_light_hemisphere(
+            "/light", sky_color=(255, 255, 255), ground_color=(120, 120, 130), intensity=2.5
+        )
         camera = self.server.initial_camera
         camera.position, camera.look_at, camera.up, camera.fov = (
             cfg.camera,

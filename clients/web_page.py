@@ -20,6 +20,7 @@ from blind_engine.loop.critique import Accept, Critique
 from clients.console import segment_rows
 from clients.critic_loop import verdict_text
 from clients.web_geometry import pick_segment
+from clients.web_pen import Pen
 from clients.web_scene import (
     MOVING_ARM,
     ArmDrawing,
@@ -62,50 +63,15 @@ class View:
     arm: ArmDrawing | None
 
 
-class Pen:
-    """Who may critique: one viewer at a time. The first viewer holds it; a holder may release
-    it; when the holder leaves it is free, and the first viewer to act on a free pen takes it."""
-
-    def __init__(self) -> None:
-        self.holder: int | None = None
-        self.viewers: list[int] = []
-
-    def join(self, viewer: int) -> None:
-        """A viewer opened the page."""
-        self.viewers.append(viewer)
-        if self.holder is None and len(self.viewers) == 1:
-            self.holder = viewer
-
-    def leave(self, viewer: int) -> None:
-        """A viewer closed the page."""
-        self.viewers = [v for v in self.viewers if v != viewer]
-        if self.holder == viewer:
-            self.holder = None
-
-    def take(self, viewer: int) -> bool:
-        """Whether the viewer holds the pen now (it takes a free pen)."""
-        if self.holder is None:
-            self.holder = viewer
-        return self.holder == viewer
-
-    def release(self, viewer: int) -> None:
-        """The holder puts the pen down."""
-        if self.holder == viewer:
-            self.holder = None
-
-    def words(self, viewer: int) -> str:
-        """What the pen means for a viewer, in markdown."""
-        if self.holder == viewer:
-            return f"You are viewer {viewer} and **hold the pen**: your clicks are sent."
-        if self.holder is None:
-            return f"You are viewer {viewer}. **The pen is free**: the first to click takes it."
-        return (
-            f"You are viewer {viewer}: **read-only**, viewer {self.holder} holds the pen. "
-            "You see what they do and can take the pen once it is free."
-        )
-
-
 Send = Callable[["CandidateMsg", "Accept | Critique"], None]
+#: longest text from the network shown on the page, characters
+TEXT_LIMIT = 160
+
+
+def plain(text: str) -> str:
+    """A text from the network as markdown that shows it literally, cut to TEXT_LIMIT."""
+    cut = text if len(text) <= TEXT_LIMIT else text[: TEXT_LIMIT - 1] + "…"
+    return "".join(f"\\{c}" if c in "\\`*_{}[]()<>#+-.!|~" else c for c in cut if c.isprintable())
 
 
 class CriticPage:
@@ -288,10 +254,7 @@ class CriticPage:
                 return
             labels = () if accept else tuple(self.labels)
             self._send(msg, Accept() if accept else Critique(labels))
-            self.sent = True
-            self.accept.disabled = self.critique.disabled = True
-            for button in self._buttons:
-                button.disabled = True
+            self._close_candidate()
             said = f"Sent for candidate {msg.iteration}: {verdict_text(labels)}."
             self.result.content = said
             if self.waiting:
@@ -299,22 +262,27 @@ class CriticPage:
             else:
                 self.status.content = f"{said} Waiting for the planner."
 
+    def _close_candidate(self) -> None:
+        """No more clicks on the candidate shown: it was answered, or its session ended."""
+        self.sent = True
+        self.accept.disabled = self.critique.disabled = True
+        for button in self._buttons:
+            button.disabled = True
+
     def ended(self, result: ResultMsg) -> None:
         """Show how a session ended (and forget a candidate of it that was waiting)."""
         with self._lock:
             self.waiting.pop(result.session, None)
+            status = plain(result.status)
             words = (
-                f"**Session {result.session} ended: {result.status}** "
+                f"**Session {result.session} ended: {status}** "
                 f"({result.teaching_effort} candidates shown, path {result.path_length:.2f} rad)"
             )
             if self.shown is not None and self.shown.session == result.session:
-                self.sent = True
-                self.accept.disabled = self.critique.disabled = True
-                for button in self._buttons:
-                    button.disabled = True
+                self._close_candidate()
                 self.status.content = words
             self.result.content = words
-            self.notify("Session ended", f"{result.session}: {result.status}")
+            self.notify("Session ended", f"{result.session}: {status}")
 
     def note(self, text: str) -> None:
         """Tell every viewer something about the session (e.g. that it is not alive)."""
@@ -333,8 +301,8 @@ class CriticPage:
         more = f" {len(self.waiting)} more session(s) waiting." if self.waiting else ""
         self.status.content = (
             f"**Candidate {msg.iteration}** of at most {msg.budget} · session {msg.session} · "
-            f"world {msg.world} · {msg.method}. Mark the bad segments, then Send critique, or "
-            f"Accept.{more}"
+            f"world {msg.world} · {plain(msg.method)}. Mark the bad segments, then Send "
+            f"critique, or Accept.{more}"
         )
 
     def _say_table(self) -> None:

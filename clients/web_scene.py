@@ -26,11 +26,12 @@ if TYPE_CHECKING:
     from services.messages import CandidateMsg
     from sim_scenes.scene_spec import Scene
 
-#: colours of the page, RGB 0-255 (segments take sim_scenes.pictures.segment_colour)
+#: colours of the page, RGB 0-255 (segments take sim_scenes.pictures.segment_colour, one of
+#: which is red, so the beads on a bad segment are black)
 START, GOAL, BAD, VOXEL, UNKNOWN_SPACE = (
     (44, 160, 44),
     (214, 39, 40),
-    (230, 0, 0),
+    (0, 0, 0),
     (60, 60, 60),
     (170, 120, 220),
 )
@@ -59,9 +60,9 @@ def add_shape(
     if kind == "box":
         api.add_box(name, colour, tuple(float(s) for s in size), **at)
     elif kind == "cylinder":
-        api.add_cylinder(name, float(size[0]), float(size[1]), colour, **at)
+        api.add_cylinder(name, float(size[0]), float(size[1]), colour, radial_segments=16, **at)
     else:
-        api.add_icosphere(name, float(size[0]), colour, subdivisions=2, **at)
+        api.add_icosphere(name, float(size[0]), colour, subdivisions=1, **at)
 
 
 def draw_world(
@@ -75,6 +76,7 @@ def draw_world(
     the observed occupied voxels, with `unknown` the border of unknown space, start and goal."""
     api.remove_by_name("/world")
     api.add_frame("/world", show_axes=False)
+    api.add_grid("/world/floor", width=3.0, height=3.0, cell_size=0.25, position=(0.5, 0.0, 0.0))
     if grid is not None:
         occupied, border = visible_voxels(grid, unknown, max_points)
         size = grid.resolution
