@@ -45,11 +45,6 @@ class WebCriticCfg:
     max_waypoints: int = 5000
     #: seconds between status checks of the session (with --session)
     status_period: float = 5.0
-    #: where the view opens: camera position and the point it looks at, metres, base_link
-    camera: tuple[float, float, float] = (0.1, -2.4, 2.0)
-    look_at: tuple[float, float, float] = (0.85, 0.0, 0.7)
-    #: vertical field of view, radians
-    fov: float = 0.8
 
     def __post_init__(self) -> None:
         if not (0 <= self.port <= 65535 and self.max_segments >= 1 and self.max_waypoints >= 2):
@@ -96,13 +91,6 @@ class WebCritic:
         self.server.scene.configure_default_lights(cast_shadow=False)
         self.server.scene.add_light_hemisphere(
             "/light", sky_color=(255, 255, 255), ground_color=(120, 120, 130), intensity=2.5
-        )
-        camera = self.server.initial_camera
-        camera.position, camera.look_at, camera.up, camera.fov = (
-            cfg.camera,
-            cfg.look_at,
-            (0.0, 0.0, 1.0),
-            cfg.fov,
         )
         title = f"BLIND critic: session {sid}" if sid else f"BLIND critic: world {world}"
         self.page = CriticPage(self.server, cfg.page, self.loop.send, title)

@@ -52,6 +52,13 @@ class PageCfg:
     speed: float = 4.0
     #: most voxels drawn per kind (occupied, unknown), evenly thinned beyond
     max_points: int = 60_000
+    #: the camera relative to the point it looks at, metres: from the robot's right, above
+    camera_offset: tuple[float, float, float] = (-0.75, -2.4, 1.3)
+    #: the point looked at relative to the middle of the gripper's start and goal, metres (a
+    #: little beyond, so that the scene stands left of the panel)
+    look_offset: tuple[float, float, float] = (0.25, 0.0, -0.275)
+    #: vertical field of view, radians
+    fov: float = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +79,13 @@ def plain(text: str) -> str:
     """A text from the network as markdown that shows it literally, cut to TEXT_LIMIT."""
     cut = text if len(text) <= TEXT_LIMIT else text[: TEXT_LIMIT - 1] + "…"
     return "".join(f"\\{c}" if c in "\\`*_{}[]()<>#+-.!|~" else c for c in cut if c.isprintable())
+
+
+def view_point(scene: Scene, cfg: PageCfg) -> tuple[np.ndarray, np.ndarray]:
+    """Where the camera opens (position) and the point it looks at, framing start and goal."""
+    middle = (scene.start_pose[:3, 3] + scene.goal_pose[:3, 3]) / 2
+    look = middle + np.array(cfg.look_offset)
+    return look + np.array(cfg.camera_offset), look
 
 
 class CriticPage:
@@ -168,15 +182,23 @@ class CriticPage:
     # candidates
 
     def set_view(self, view: View) -> None:
-        """Draw the world of the candidates to come."""
+        """Draw the world of the candidates to come, and look at its start and goal."""
         with self._lock:
             self.view = view
             self._draw_world()
             self._arm = []
             self.server.scene.remove_by_name("/arm")
+            if view.scene is None:
+                return
             if view.arm is not None:
                 q = view.scene.start_q
                 self._arm = view.arm.add(self.server.scene, "/arm", q, MOVING_ARM, None, True)[1]
+            position, look = view_point(view.scene, self.cfg)
+            cameras = [self.server.initial_camera]
+            cameras += [client.camera for client in self.server.get_clients().values()]
+            for camera in cameras:
+                camera.up, camera.fov = (0.0, 0.0, 1.0), self.cfg.fov
+                camera.position, camera.look_at = position, look
 
     def _draw_world(self) -> None:
         with self._lock:

@@ -36,6 +36,8 @@ START, GOAL, BAD, VOXEL, UNKNOWN_SPACE = (
     (170, 120, 220),
 )
 MOVING_ARM, START_ARM = (120, 120, 120), (175, 175, 175)
+#: voxels are dots of this share of their edge, so that the solids they cover still show
+VOXEL_DOT = 0.5
 #: opacity of unsensed solids and hazards, and of the arm at the segment boundaries
 GLASS, GHOST = 0.2, 0.3
 
@@ -79,7 +81,7 @@ def draw_world(
     api.add_grid("/world/floor", width=3.0, height=3.0, cell_size=0.25, position=(0.5, 0.0, 0.0))
     if grid is not None:
         occupied, border = visible_voxels(grid, unknown, max_points)
-        size = grid.resolution
+        size = grid.resolution * VOXEL_DOT
         api.add_point_cloud("/world/voxels", occupied, VOXEL, point_size=size, point_shading="flat")
         if unknown:
             api.add_point_cloud(

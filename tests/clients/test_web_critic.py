@@ -20,7 +20,7 @@ import pytest
 from PIL import Image, ImageStat
 
 from clients.web_critic import WebCriticCfg, refusal
-from clients.web_page import View
+from clients.web_page import PageCfg, View, view_point
 from services.messages import CandidateMsg, CritiqueMsg, SolveRequest, StatusMsg
 from services.wire import decode, encode
 from services.zenoh_config import query
@@ -89,9 +89,9 @@ class Heard:
         system.subscribers.append(system.session.declare_subscriber(key, on))
 
 
-def project(points: np.ndarray, cfg: WebCriticCfg) -> np.ndarray:
-    """Pixels (n, 2) of world points (n, 3) in the view the page opens with."""
-    eye, target = np.array(cfg.camera), np.array(cfg.look_at)
+def project(points: np.ndarray, cfg: PageCfg) -> np.ndarray:
+    """Pixels (n, 2) of world points (n, 3) in the view the page opens with on the Box."""
+    eye, target = view_point(make_scene("box", 0), cfg)
     forward = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
@@ -103,7 +103,7 @@ def project(points: np.ndarray, cfg: WebCriticCfg) -> np.ndarray:
     return np.c_[(x + 1) / 2 * WIDTH, (1 - y) / 2 * HEIGHT]
 
 
-def clickable_segment(msg: CandidateMsg, cfg: WebCriticCfg) -> tuple[int, np.ndarray]:
+def clickable_segment(msg: CandidateMsg, cfg: PageCfg) -> tuple[int, np.ndarray]:
     """A segment and the pixel of a point on its path that lies in the open view, as far as can
     be from every other segment's path."""
     ee, steps = msg.ee_positions, msg.segment_steps
@@ -153,7 +153,7 @@ def test_a_person_critiques_a_box_session_in_the_browser(
 ) -> None:
     from playwright.sync_api import expect
 
-    procs, cfg = system.procs, WebCriticCfg()
+    procs, cfg = system.procs, PageCfg()
     sid = system.start(SolveRequest(WORLD, "web", "blind", 20, 1, ""))
     heard = Heard(system, sid)
     web = ["critic", "web", "--session", sid, "--port", "0", "--fps", "0", *system.common]
