@@ -11,6 +11,7 @@ message does stops the process.
 from __future__ import annotations
 
 import logging
+import socket
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -100,8 +101,9 @@ class WebCritic:
 
     @property
     def url(self) -> str:
-        """Where the page is."""
-        return f"http://{self.cfg.host}:{self.server.get_port()}/"
+        """Where the page is (by this machine's name when it listens on every interface)."""
+        host = socket.gethostname() if self.cfg.host in ("0.0.0.0", "::") else self.cfg.host
+        return f"http://{host}:{self.server.get_port()}/"
 
     def _view(self, world: str) -> View:
         """The world's scene, map and robot (queried once per world)."""
@@ -129,7 +131,8 @@ class WebCritic:
                         ended = True
                         self._ended(item)
                 except Exception:  # one message must not end the page: log it with its context
-                    log.exception("could not show %r", item)
+                    kind = type(item).__name__
+                    log.exception("could not show a %s of session %s", kind, item.session)
                     self.page.note("A message of the planner could not be shown; see the log.")
                 state = watch.latest if watch is not None else None
                 if state is None:

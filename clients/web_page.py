@@ -309,7 +309,7 @@ class CriticPage:
     def note(self, text: str) -> None:
         """Tell every viewer something about the session (e.g. that it is not alive)."""
         with self._lock:
-            self.status.content = text
+            self.status.content = plain(text)
 
     def notify(self, title: str, body: str) -> None:
         """A notification on every viewer's page."""
