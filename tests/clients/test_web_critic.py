@@ -21,9 +21,11 @@ from PIL import Image, ImageStat
 
 from clients.web_critic import WebCriticCfg, refusal
 from clients.web_page import PageCfg, View, view_point
+from clients.web_scene import rgb
 from services.messages import CandidateMsg, CritiqueMsg, SolveRequest, StatusMsg
 from services.wire import decode, encode
 from services.zenoh_config import query
+from sim_scenes.pictures import segment_colour
 from sim_scenes.scene import make_scene
 from tests.system import WORLD, System, running_system
 
@@ -121,6 +123,20 @@ def clickable_segment(msg: CandidateMsg, cfg: PageCfg) -> tuple[int, np.ndarray]
     return best, where
 
 
+def segments_drawn(path: Path, msg: CandidateMsg, cfg: PageCfg) -> list[bool]:
+    """Per segment whose middle is in the open view: whether the screenshot shows its colour
+    within a few pixels of where its path projects."""
+    image = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+    found = []
+    for k, (a, b) in enumerate(msg.segment_steps):
+        x, y = project(msg.ee_positions[(a + b) // 2], cfg)[0].astype(int)
+        if 10 < x < WIDTH - PANEL - 10 and 10 < y < HEIGHT - 10:
+            window = image[y - 8 : y + 9, x - 8 : x + 9]
+            near = np.linalg.norm(window - np.array(rgb(segment_colour(k))), axis=2)
+            found.append(bool(near.min() < 60))
+    return found
+
+
 def shot(page: Page, path: Path) -> None:
     """Screenshot the page to path once the 3-D view shows something (not blank)."""
     for _ in range(30):
@@ -170,6 +186,8 @@ def test_a_person_critiques_a_box_session_in_the_browser(
     expect(page.get_by_role("button", name=re.compile(r"^Segment \d+: good$"))).to_have_count(n)
     expect(page.get_by_text("Candidate 1", exact=True)).to_be_visible()
     shot(page, tmp_path / "1-candidate.png")
+    drawn = segments_drawn(tmp_path / "1-candidate.png", first, cfg)
+    assert len(drawn) >= 3 and np.mean(drawn) >= 0.5, f"segments seen in the view: {drawn}"
 
     k, pixel = clickable_segment(first, cfg)
     page.mouse.click(float(pixel[0]), float(pixel[1]))
