@@ -36,7 +36,7 @@ from sim_scenes.scene import make_scene
 if TYPE_CHECKING:
     import zenoh
 
-    from tests.services.conftest import Processes
+    from tests.system import Processes
 
 WORLD = "box0"
 IDENTITIES = [
