@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import queue
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from services.messages import (
     StatusMsg,
 )
 from services.wire import MessageError, decode, quote
-from services.zenoh_config import Keys, RemoteError, alive, query
+from services.zenoh_config import Keys, RemoteError, StopRequested, alive, ask, query
 from sim_scenes.pictures import draw_candidate
 
 if TYPE_CHECKING:
@@ -61,6 +62,17 @@ class FollowCfg:
     planner_wait: float = 60.0
     #: seconds the whole session may take
     session_timeout: float = 3600.0
+    #: seconds a planner may take to answer a solve request (it waits up to its world timeout,
+    #: 5 s by default, for the world's problem and map)
+    solve_timeout: float = 15.0
+    #: seconds between status queries while the planner answers them
+    poll: float = 5.0
+    #: longest wait between status queries while it does not (the wait doubles from 1 s)
+    backoff: float = 30.0
+
+
+def _ignore(_text: str) -> None:
+    """A `say` that says nothing."""
 
 
 def start_session(
@@ -69,11 +81,28 @@ def start_session(
     request: SolveRequest,
     planner: str | None,
     cfg: FollowCfg,
+    say: Callable[[str], None] = _ignore,
+    stop: threading.Event | None = None,
 ) -> tuple[str, str]:
-    """Ask a live planner (the named one, or the first alive) for a session: (planner, session)."""
-    chosen = alive(session, keys, "planner", planner or "*", cfg.planner_wait)[0]
-    reply = query(session, keys.solve(chosen), SolveReply, request, timeout=10.0)
-    return chosen, reply.session
+    """Ask a live planner for a session: (planner, session). The named one, or else each live
+    planner in turn (by id) until one takes it: a full, stopping or failing one refuses. The
+    wait for a planner ends when stop is set (StopRequested); a solve request, once sent, is
+    waited for (a session it started must be known to be cancelled)."""
+    names = alive(session, keys, "planner", planner or "*", cfg.planner_wait, stop)
+    refusals = []
+    for name in names:
+        try:
+            reply = query(session, keys.solve(name), SolveReply, request, cfg.solve_timeout)
+        except RemoteError as err:
+            refusals.append(f"planner {name}: {err}")
+            if name != names[-1]:
+                say(f"planner {name} refused ({err}); asking the next")
+            continue
+        if reply.planner != name:
+            refusals.append(f"planner {name} answered as {quote(reply.planner)}")
+            continue
+        return name, reply.session
+    raise RemoteError(f"no planner took the session: {'; '.join(refusals)}")
 
 
 def solve_remote(
@@ -86,7 +115,16 @@ def solve_remote(
 ) -> SessionLog:
     """Start a session and follow it to its result (RemoteError after the session timeout)."""
     owner, sid = start_session(session, keys, request, planner, cfg)
-    return follow(session, keys, sid, owner, request.critic, cfg.session_timeout, on_event)
+    return follow(session, keys, sid, owner, request.critic, cfg, on_event)
+
+
+def cancel(session: zenoh.Session, keys: Keys, sid: str, timeout: float = 0.5) -> StatusMsg:
+    """Cancel session sid at its planner (RemoteError if the planner does not answer)."""
+    return query(session, keys.session(sid, "cancel"), StatusMsg, timeout=timeout)
+
+
+#: an event of a followed session: a put, or a status reply (None: a status get ended)
+Event = CandidateMsg | CritiqueMsg | ResultMsg | StatusMsg | str | None
 
 
 def follow(
@@ -95,14 +133,28 @@ def follow(
     sid: str,
     owner: str,
     critic: str,
-    timeout: float,
+    cfg: FollowCfg,
     on_event: Callable[[CandidateMsg | CritiqueMsg], None] = lambda e: None,
+    stop: threading.Event | None = None,
+    say: Callable[[str], None] = _ignore,
 ) -> SessionLog:
     """Follow session sid to its result, recording what is put from now on: candidates and the
     result only from the planner that owns the session, critiques only from its critic (in
-    peer mode anyone can put anything; the secure router refuses what does not come from them)."""
+    peer mode anyone can put anything; the secure router refuses what does not come from them).
+
+    The planner's status is asked every `poll` seconds (a result put before we subscribed is
+    not lost); while it does not answer (a planner restart) the client says so and asks again
+    after 1, 2, 4 ... up to `backoff` seconds, until the session timeout (RemoteError). Every
+    wait is in Python, so setting `stop` (a signal handler) ends it at once with StopRequested.
+    """
     record = SessionLog(sid)
-    events: queue.Queue[CandidateMsg | CritiqueMsg | ResultMsg] = queue.Queue(FOLLOWED)
+    events: queue.Queue[Event] = queue.Queue(FOLLOWED)
+
+    def push(event: Event) -> None:
+        try:
+            events.put_nowait(event)
+        except queue.Full:
+            log.warning("too many events of session %s: dropped a %s", sid, type(event).__name__)
 
     def take(sample: zenoh.Sample, cls: type[CandidateMsg | CritiqueMsg | ResultMsg]) -> None:
         try:
@@ -115,10 +167,18 @@ def follow(
         if event.session != sid or source != (critic if critique else owner):
             log.warning("refused a %s of session %s from %s", cls.__name__, sid, source)
             return
-        try:
-            events.put_nowait(event)
-        except queue.Full:
-            log.warning("too many puts on session %s: dropped a %s", sid, cls.__name__)
+        push(event)
+
+    def status_reply(reply: zenoh.Reply | None) -> None:
+        if reply is None:
+            push(None)
+        elif reply.ok is None:
+            push(reply.err.payload.to_string()[:200])
+        else:
+            try:
+                push(decode(StatusMsg, reply.ok.payload.to_bytes()))
+            except MessageError as err:
+                push(f"bad status reply: {err}")
 
     subscribers = [
         session.declare_subscriber(keys.session(sid, "candidate"), lambda s: take(s, CandidateMsg)),
@@ -126,32 +186,50 @@ def follow(
         session.declare_subscriber(keys.session(sid, "result"), lambda s: take(s, ResultMsg)),
     ]
     try:
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + cfg.session_timeout
         seen: set[tuple[str, int]] = set()
-        next_poll = 0.0
+        next_poll, asking, answered, backoff = 0.0, False, False, 1.0
+        trouble = ""
         while record.result is None:
-            if time.monotonic() > deadline:
-                raise RemoteError(f"session {sid} did not end within {timeout} s")
-            if time.monotonic() >= next_poll:  # a result put before we subscribed is not lost
-                status = query(session, keys.session(sid, "status"), StatusMsg)
-                if status.result is not None and status.result.planner == owner:
-                    record.result = status.result
-                next_poll = time.monotonic() + 5.0
+            if stop is not None and stop.is_set():
+                raise StopRequested(f"stopped while following session {sid}")
+            now = time.monotonic()
+            if now > deadline:
+                raise RemoteError(f"session {sid} did not end within {cfg.session_timeout} s")
+            if now >= next_poll and not asking:
+                ask(session, keys.session(sid, "status"), status_reply, timeout=cfg.poll)
+                asking, answered, trouble = True, False, ""
             try:
-                event = events.get(timeout=0.2)
+                event = events.get(timeout=0.1)
             except queue.Empty:
                 continue
-            if isinstance(event, ResultMsg):
+            if isinstance(event, StatusMsg):
+                if backoff > 1.0:
+                    say(f"planner {owner} answers again: session {sid} is {event.state}")
+                answered, backoff = True, 1.0
+                if event.result is not None and event.result.planner == owner:
+                    record.result = event.result
+            elif isinstance(event, str):
+                trouble = event
+            elif event is None:  # the status get is over
+                asking = False
+                next_poll = time.monotonic() + (cfg.poll if answered else backoff)
+                if not answered:
+                    say(
+                        f"waiting for planner {owner} to answer for session {sid} "
+                        f"({trouble or 'no reply'}); asking again in {backoff:g} s"
+                    )
+                    backoff = min(2 * backoff, cfg.backoff)
+            elif isinstance(event, ResultMsg):
                 record.result = event
-                continue
-            tag = (type(event).__name__, event.iteration)
-            if tag in seen:
-                continue
-            seen.add(tag)
-            (record.candidates if isinstance(event, CandidateMsg) else record.critiques).append(
-                event
-            )
-            on_event(event)
+            else:
+                tag = (type(event).__name__, event.iteration)
+                if tag in seen:
+                    continue
+                seen.add(tag)
+                listed = record.candidates if isinstance(event, CandidateMsg) else record.critiques
+                listed.append(event)
+                on_event(event)
     finally:
         for subscriber in subscribers:
             subscriber.undeclare()

@@ -7,12 +7,13 @@ certificate whose common name is the same user name (mTLS); the router's access 
 own ids wherever the key holds one:
 
 - world W: serves `{p}/world/W/*`, puts `{p}/world/W/observation`; gets nothing.
-- planner P: serves `{p}/planner/P/solve` and the status of its own sessions (ids `P-...`), puts
-  their candidates and results, receives critiques; gets a world's problem and observation.
+- planner P: serves `{p}/planner/P/solve` and the status and cancel of its own sessions (ids
+  `P-...`), puts their candidates and results, receives critiques; gets a world's problem and
+  observation.
 - critic C: receives candidates and results, puts on `{p}/session/*/critique/C` only; gets a
   world's problem, observation and truth, and status.
-- solve S: receives candidates, critiques and results; gets solve, status, a world's problem,
-  observation and execute.
+- solve S: receives candidates, critiques and results; gets solve, status, cancel, a world's
+  problem, observation and execute (only a solve client may cancel a session).
 
 Every role may watch liveliness tokens and declare its own. Truth goes to critics, who judge
 with the full world as a person would see it, and never to planners. In zenoh 1.x a default-deny
@@ -105,7 +106,7 @@ def _flows(p: str, who: Identity) -> list[tuple[list[str], list[str], list[str]]
         flows += [*_serve(own), (["put"], ["ingress"], [f"{p}/world/{i}/observation"])]
     elif who.role == "planner":
         mine = f"{p}/session/{i}-$*"
-        flows += _serve([f"{p}/planner/{i}/solve", f"{mine}/status"])
+        flows += _serve([f"{p}/planner/{i}/solve", f"{mine}/status", f"{mine}/cancel"])
         flows += [(["put"], ["ingress"], [f"{mine}/candidate", f"{mine}/result"])]
         flows += _receive([f"{session}/critique/*"])
         flows += _get([f"{world}/problem", f"{world}/observation"])
@@ -115,7 +116,7 @@ def _flows(p: str, who: Identity) -> list[tuple[list[str], list[str], list[str]]
         flows += _get([f"{world}/{w}" for w in ("problem", "observation", "truth")])
         flows += _get([f"{session}/status"])
     else:
-        flows += _get([f"{p}/planner/*/solve", f"{session}/status"])
+        flows += _get([f"{p}/planner/*/solve", f"{session}/status", f"{session}/cancel"])
         flows += _get([f"{world}/{w}" for w in ("problem", "observation", "execute")])
         flows += _receive([f"{session}/candidate", f"{session}/result", f"{session}/critique/*"])
     return flows

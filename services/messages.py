@@ -132,10 +132,16 @@ class SolveRequest(Message):
     seed: int = 0
     #: feature set name; empty for the method's default
     features: str = ""
+    #: seed of the experience graph of graph methods: the sessions on one world with one graph
+    #: seed share one G_exp (`blind eval --via zenoh` names the evaluation's world seed)
+    graph_seed: int = 0
 
     def validate(self) -> None:
-        if self.budget < 0 or self.seed < 0:
-            raise MessageError(f"budget and seed must be >= 0, got {self.budget}, {self.seed}")
+        if min(self.budget, self.seed, self.graph_seed) < 0:
+            raise MessageError(
+                f"budget, seed and graph_seed must be >= 0, got {self.budget}, {self.seed}, "
+                f"{self.graph_seed}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,14 +241,18 @@ class SessionEnd(StrEnum):
     NO_EXPERIENCE = "no experience graph"
     #: the method raised in the session worker
     PLANNING_FAILED = "planning failed"
-    #: the session worker process died
+    #: the session worker process died, and again after every restart allowed
     WORKER_DIED = "worker died"
-    #: the planner was stopped while the session ran
-    PLANNER_STOPPED = "planner stopped"
+    #: a replay after a restart made another candidate than the logged one (another code?)
+    REPLAY_DIVERGED = "replay diverged"
     #: no critique of a candidate came within the critic timeout
     CRITIC_TIMEOUT = "critic timed out"
+    #: the critic held no liveliness token for the join timeout
+    CRITIC_ABSENT = "critic absent"
     #: the world did not give its problem and map
     WORLD_UNAVAILABLE = "world unavailable"
+    #: the client cancelled the session
+    CANCELLED = "cancelled"
 
 
 #: ends caused by the services, not by the method: a session to run again
@@ -250,9 +260,11 @@ SERVICE_ENDS: frozenset[SessionEnd] = frozenset(
     {
         SessionEnd.PLANNING_FAILED,
         SessionEnd.WORKER_DIED,
-        SessionEnd.PLANNER_STOPPED,
+        SessionEnd.REPLAY_DIVERGED,
         SessionEnd.CRITIC_TIMEOUT,
+        SessionEnd.CRITIC_ABSENT,
         SessionEnd.WORLD_UNAVAILABLE,
+        SessionEnd.CANCELLED,
     }
 )
 

@@ -1,28 +1,32 @@
-"""The planner service: BLIND sessions over zenoh, several at once (docs/protocol.md).
+"""The planner service: BLIND sessions over zenoh, several at once, that survive restarts
+(docs/protocol.md).
 
 Each session runs one `Method` (Algorithm 1 or a baseline) in a spawned worker process; a
-thread of the planner relays the worker's candidates to a `RemoteCritic`. The planner answers
-`solve` and `status` queries and takes critiques from `{p}/session/*/critique/*`: only the
-critic a session was requested for, on the key of its own id, naming the digest of the awaited
-candidate. A bad request gets an error reply, a bad critique a log line.
+thread of the planner relays the worker's candidates to its critic (`services.session_run`).
+The planner answers `solve` (admission: a free slot and the world's problem and map, else an
+error reply), and for each session it owns `status` and `cancel`; it takes critiques from
+`{p}/session/*/critique/*`: only the critic a session was requested for, on the key of its own
+id, naming the digest of the awaited candidate. Requests, candidates and critiques are logged
+(`services.session_log`) in the planner's state folder; a planner started with the same id
+resumes the unfinished sessions found there, and a stopped one (SIGTERM) leaves them there.
 """
 
 from __future__ import annotations
 
 import logging
-import multiprocessing
+import os
 import secrets
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from services.admission import fetch_world, fill_defaults
+from services.experience_cache import ExperienceCache
 from services.messages import (
     CritiqueMsg,
-    Observation,
     ProblemMsg,
     ResultMsg,
     SessionEnd,
@@ -30,22 +34,17 @@ from services.messages import (
     SolveRequest,
     StatusMsg,
 )
-from services.remote_critic import (
-    CriticTimeoutError,
-    RemoteCritic,
-    RemoteCriticCfg,
-    SessionInfo,
-    SessionStoppedError,
+from services.remote_critic import SessionInfo
+from services.session_log import LoggedSession, PlannerLog
+from services.session_run import (
+    RunContext,
+    SessionCfg,
+    SessionRun,
+    SessionRunner,
+    ended_by_services,
 )
-from services.session_worker import session_worker
 from services.wire import MessageError, decode, encode, quote
-from services.zenoh_config import (
-    Keys,
-    RemoteError,
-    query,
-    reply_with,
-    wait_for_signal,
-)
+from services.zenoh_config import Keys, Presence, RemoteError, reply_with
 
 if TYPE_CHECKING:
     import zenoh
@@ -53,44 +52,30 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: session workers are spawned, not forked: a fork would copy the zenoh runtime's threads
-_SPAWN = multiprocessing.get_context("spawn")
+#: seconds between compactions of the log while the planner is idle
+HOUSEKEEPING: float = 60.0
 
 
-class WorkerDiedError(RuntimeError):
-    """A session's worker process exited without a result."""
-
-
-class PlanningFailedError(RuntimeError):
-    """The method raised in the session worker."""
-
-
-class WorldUnavailableError(RemoteError):
-    """The session's world gave no problem or map within the world timeout."""
-
-
-def _end_of(err: Exception) -> SessionEnd:
-    """The end code of a session that the services ended with err."""
-    ends = (
-        (CriticTimeoutError, SessionEnd.CRITIC_TIMEOUT),
-        (SessionStoppedError, SessionEnd.PLANNER_STOPPED),
-        (WorldUnavailableError, SessionEnd.WORLD_UNAVAILABLE),
-        (WorkerDiedError, SessionEnd.WORKER_DIED),
-    )
-    return next((end for kind, end in ends if isinstance(err, kind)), SessionEnd.PLANNING_FAILED)
+def default_state_dir(prefix: str, ident: str) -> Path:
+    """Where a planner keeps its session log and experience graphs unless told otherwise:
+    `$XDG_STATE_HOME/blind/<prefix>/planner-<id>` (`~/.local/state` when unset)."""
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "blind" / prefix.replace("/", "+") / f"planner-{ident}"
 
 
 @dataclass(frozen=True)
 class PlannerCfg:
     """How the planner serves sessions."""
 
-    critic: RemoteCriticCfg = field(default_factory=RemoteCriticCfg)
-    #: seconds to wait for the world's problem and observation
-    world_timeout: float = 60.0
-    #: seconds a finished session's status stays answerable
+    session: SessionCfg = field(default_factory=SessionCfg)
+    #: seconds a solve request waits for its world's problem and map before it is refused
+    world_timeout: float = 5.0
+    #: seconds a finished session stays answerable (status) before the log forgets it
     keep: float = 600.0
     #: sessions run at once; more are refused with an error reply
     max_sessions: int = 8
+    #: folder of the session log and experience graphs; None: `default_state_dir`
+    state_dir: Path | None = None
 
     def __post_init__(self) -> None:
         if self.max_sessions < 1 or self.world_timeout <= 0 or self.keep < 0:
@@ -98,19 +83,6 @@ class PlannerCfg:
                 f"need max_sessions >= 1, world_timeout > 0, keep >= 0, got "
                 f"{self.max_sessions}, {self.world_timeout}, {self.keep}"
             )
-
-
-@dataclass
-class SessionRun:
-    """The planner's record of one session."""
-
-    request: SolveRequest
-    critic: RemoteCritic
-    started: float
-    #: the session's status queryable, declared by this planner alone (the owner answers)
-    status: zenoh.Queryable | None = None
-    result: ResultMsg | None = None
-    finished: float = 0.0
 
 
 class PlannerService:
@@ -122,27 +94,207 @@ class PlannerService:
         self.ident = ident
         self.cfg = cfg
         self.stop = threading.Event()
+        self.folder = cfg.state_dir or default_state_dir(keys.prefix, ident)
+        self.log = PlannerLog(self.folder)
         self.runs: dict[str, SessionRun] = {}
         self._lock = threading.Lock()
-        self._threads: list[threading.Thread] = []
-        self._count = 0
+        self._threads: dict[str, threading.Thread] = {}
+        self._admitting = 0
+        self.critics = Presence(session, keys, "critic")
+        self.context = RunContext(
+            cfg=cfg.session,
+            log=self.log,
+            cache=ExperienceCache(self.folder / "experience"),
+            stop=self.stop,
+            present=self.critics.__contains__,
+            publish=lambda sid, payload: session.put(keys.session(sid, "candidate"), payload),
+            finish=self.finish,
+        )
 
-    def declare(self) -> list[object]:
-        """Declare the solve queryable and the critique subscriber (each session's status
-        queryable is declared with the session)."""
+    def declare(self) -> list[Any]:
+        """Declare the solve queryable and the critique subscriber (each session's status and
+        cancel queryables are declared with the session)."""
         return [
             self.session.declare_queryable(self.keys.solve(self.ident), self._on_solve),
             self.session.declare_subscriber(self.keys.critique("*", "*"), self._on_critique),
         ]
 
+    def _declare_session(self, run: SessionRun) -> None:
+        sid = run.sid
+
+        def answer(make: Callable[[], StatusMsg], what: str) -> Callable[[zenoh.Query], None]:
+            return lambda query_: reply_with(query_, make, what)
+
+        run.handles = [
+            self.session.declare_queryable(
+                self.keys.session(sid, "status"), answer(lambda: self.status(sid), "status")
+            ),
+            self.session.declare_queryable(
+                self.keys.session(sid, "cancel"), answer(lambda: self.cancel(sid), "cancel")
+            ),
+        ]
+
+    def _start(self, run: SessionRun) -> None:
+        """Declare a session's queryables and run it on a thread of its own."""
+        thread = None
+        with self._lock:
+            self.runs[run.sid] = run
+            if run.result is None:
+                thread = threading.Thread(
+                    target=SessionRunner(self.context, run).serve, name=run.sid, daemon=True
+                )
+                self._threads[run.sid] = thread
+        self._declare_session(run)
+        if thread is not None:
+            thread.start()
+
+    def resume(self) -> None:
+        """Re-create the sessions of the log: the unfinished ones run again (by replay), the
+        finished ones within the retention period answer their status."""
+        self.log.compact(time.time() - self.cfg.keep)
+        for logged in self.log.sessions():
+            run = self._from_log(logged)
+            if run.result is None:
+                log.info(
+                    "session %s: resuming at iteration %d (%d critiques to replay)",
+                    run.sid,
+                    run.iteration,
+                    len(run.critiques),
+                )
+            self._start(run)
+
+    def _from_log(self, logged: LoggedSession) -> SessionRun:
+        request = decode(SolveRequest, logged.request)
+        problem = decode(ProblemMsg, logged.problem)
+        run = SessionRun(
+            request,
+            self._info(logged.sid, request, problem),
+            logged.problem,
+            logged.observation,
+            logged.started,
+            dict(logged.candidates),
+            dict(logged.critiques),
+        )
+        if logged.result is not None:
+            run.result, run.finished = decode(ResultMsg, logged.result), logged.finished or 0.0
+        return run
+
+    def _info(self, sid: str, request: SolveRequest, problem: ProblemMsg) -> SessionInfo:
+        return SessionInfo(
+            sid,
+            request.world,
+            request.critic,
+            self.ident,
+            request.method,
+            request.budget,
+            problem.joint_names,
+        )
+
     def _on_solve(self, query_: zenoh.Query) -> None:
-        reply_with(query_, lambda: self.start(query_), "solve")
+        """Check the request and take a slot now; fetch the world on a thread (the reply comes
+        from there, so zenoh's callback threads stay free)."""
+        try:
+            if query_.payload is None:
+                raise MessageError("solve needs a SolveRequest payload, got none")
+            request = fill_defaults(decode(SolveRequest, query_.payload.to_bytes()))
+            with self._lock:
+                active = self._admitting + sum(r.result is None for r in self.runs.values())
+                if active >= self.cfg.max_sessions or self.stop.is_set():
+                    raise RemoteError(
+                        f"planner {self.ident} is serving {active} of {self.cfg.max_sessions} "
+                        f"sessions{' and stopping' if self.stop.is_set() else ''}; try another"
+                    )
+                self._admitting += 1
+        except (MessageError, ValueError, RemoteError) as err:
+            log.warning("solve %s: %s", query_.key_expr, err)
+            query_.reply_err(str(err))
+            return
+        threading.Thread(target=self._admit, args=(query_, request), daemon=True).start()
 
-    def _status_queryable(self, sid: str) -> zenoh.Queryable:
-        def answer(query_: zenoh.Query) -> None:
-            reply_with(query_, lambda: self.status(sid), "status")
+    def _admit(self, query_: zenoh.Query, request: SolveRequest) -> None:
+        try:
+            reply_with(query_, lambda: self._open(request), "solve")
+        finally:
+            with self._lock:
+                self._admitting -= 1
 
-        return self.session.declare_queryable(self.keys.session(sid, "status"), answer)
+    def _open(self, request: SolveRequest) -> SolveReply:
+        """Fetch the world's problem and map, log the session, start it; the reply names it."""
+        problem, observation = fetch_world(
+            self.session, self.keys, request.world, self.cfg.world_timeout, self.stop
+        )
+        if self.stop.is_set():
+            raise RemoteError(f"planner {self.ident} is stopping; try another")
+        sid = f"{self.ident}-{self.log.next_number()}-{secrets.token_hex(3)}"
+        started = time.time()
+        problem_bytes, observation_bytes = encode(problem), encode(observation)
+        self.log.start(sid, encode(request), problem_bytes, observation_bytes, started)
+        info = self._info(sid, request, problem)
+        self._start(SessionRun(request, info, problem_bytes, observation_bytes, started))
+        present = "" if request.critic in self.critics else " (not present yet)"
+        log.info(
+            "session %s: %s on %s, critic %s%s, budget %d, seed %d, graph seed %d",
+            sid,
+            request.method,
+            request.world,
+            request.critic,
+            present,
+            request.budget,
+            request.seed,
+            request.graph_seed,
+        )
+        return SolveReply(sid, self.ident)
+
+    def status(self, sid: str) -> StatusMsg:
+        """Where session sid is; KeyError for a session this planner does not know."""
+        with self._lock:
+            run = self.runs.get(sid)
+        if run is None:
+            raise KeyError(f"planner {self.ident} has no session {quote(sid)}")
+        state = "running" if run.result is None else "finished"
+        return StatusMsg(sid, state, run.iteration, run.result)
+
+    def cancel(self, sid: str) -> StatusMsg:
+        """End session sid as cancelled (its slot is free at once, its worker stopped within a
+        second); a finished session keeps its result. The status after it."""
+        with self._lock:
+            run = self.runs.get(sid)
+        if run is None:
+            raise KeyError(f"planner {self.ident} has no session {quote(sid)}")
+        self.finish(run, ended_by_services(SessionEnd.CANCELLED, "cancelled by its client", run))
+        run.cancelled.set()
+        return self.status(sid)
+
+    def finish(self, run: SessionRun, fields: dict[str, Any]) -> None:
+        """End a session with ResultMsg fields: logged, then put; the first end wins."""
+        with self._lock:
+            if run.result is not None:
+                return
+            now = time.time()
+            result = ResultMsg(
+                session=run.sid,
+                world=run.request.world,
+                planner=self.ident,
+                method=run.request.method,
+                wall_time=now - run.started,
+                **fields,
+            )
+            self.log.finish(run.sid, encode(result), now)
+            run.result, run.finished = result, now
+            self._threads.pop(run.sid, None)
+        self.session.put(self.keys.session(run.sid, "result"), encode(result))
+        critic = run.critic
+        log.info(
+            "session %s ended: %s, teaching effort %d, path length %.2f rad, %.1f s "
+            "(%.3f s waiting for %d critiques)",
+            run.sid,
+            result.status,
+            result.teaching_effort,
+            result.path_length,
+            result.wall_time,
+            critic.waited if critic else 0.0,
+            len(run.critiques),
+        )
 
     def _on_critique(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -170,204 +322,43 @@ class PlannerService:
                 run.request.critic,
             )
             return
-        reason = run.critic.offer(critique)
+        reason = "the session is not waiting" if run.critic is None else run.critic.offer(critique)
         if reason is None:
             verdict = "accept" if critique.accept else f"{critique.labels.count(False)} bad"
             log.info(
-                "session %s iteration %d: %s from %s",
-                sid,
-                critique.iteration,
-                verdict,
-                critique.critic,
+                "session %s iteration %d: %s from %s", sid, critique.iteration, verdict, critic
             )
         else:
             log.info("ignored critique on %s from %s: %s", key, critique.critic, reason)
 
-    def start(self, query_: zenoh.Query) -> SolveReply:
-        """Check a solve request and start its session; the reply names the session."""
-        from blind_engine.loop.episode import BlindCfg
-        from blind_engine.methods.registry import METHOD_NAMES
-        from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS
-
-        if query_.payload is None:
-            raise MessageError("solve needs a SolveRequest payload, got none")
-        request = decode(SolveRequest, query_.payload.to_bytes())
-        # the method's defaults, named in the session's candidates and result
-        request = replace(
-            request,
-            budget=request.budget or BlindCfg().budget,
-            features=request.features or DEFAULT_FEATURES,
-        )
-        if request.method not in METHOD_NAMES:
-            raise ValueError(f"method must be one of {METHOD_NAMES}, got {quote(request.method)}")
-        if request.features and request.features not in FEATURE_SETS:
-            raise ValueError(
-                f"features must be one of {list(FEATURE_SETS)}, got {quote(request.features)}"
-            )
+    def housekeeping(self) -> None:
+        """Forget the sessions finished more than `keep` seconds ago (status and log)."""
+        cutoff = time.time() - self.cfg.keep
         with self._lock:
-            self._prune()
-            active = sum(r.result is None for r in self.runs.values())
-            if active >= self.cfg.max_sessions or self.stop.is_set():
-                raise RemoteError(
-                    f"planner {self.ident} is serving {active} of {self.cfg.max_sessions} "
-                    f"sessions{' and stopping' if self.stop.is_set() else ''}; try another"
-                )
-            self._count += 1
-            sid = f"{self.ident}-{self._count}-{secrets.token_hex(3)}"
-            info = SessionInfo(
-                sid, request.world, request.critic, self.ident, request.method, request.budget, ()
-            )
-            critic_key = self.keys.session(sid, "candidate")
-            critic = RemoteCritic(
-                info,
-                lambda payload: self.session.put(critic_key, payload),
-                self.cfg.critic,
-                self.stop,
-            )
-            self.runs[sid] = SessionRun(
-                request, critic, time.monotonic(), self._status_queryable(sid)
-            )
-        thread = threading.Thread(target=self._serve, args=(sid,), name=sid, daemon=True)
-        self._threads.append(thread)
-        thread.start()
-        log.info(
-            "session %s: %s on %s, critic %s, budget %d, seed %d",
-            sid,
-            request.method,
-            request.world,
-            request.critic,
-            request.budget,
-            request.seed,
-        )
-        return SolveReply(sid, self.ident)
-
-    def status(self, sid: str) -> StatusMsg:
-        """Where session sid is; KeyError for a session this planner does not know."""
-        with self._lock:
-            run = self.runs.get(sid)
-        if run is None:
-            raise KeyError(f"planner {self.ident} has no session {quote(sid)}")
-        state = "running" if run.result is None else "finished"
-        return StatusMsg(sid, state, run.critic.iteration, run.result)
-
-    def _prune(self) -> None:
-        now = time.monotonic()
-        for sid in [
-            s for s, r in self.runs.items() if r.result and now - r.finished > self.cfg.keep
-        ]:
-            self.runs.pop(sid).status.undeclare()
-
-    def _serve(self, sid: str) -> None:
-        """Run one session to its end and put its result; never raises."""
-        run = self.runs[sid]
-        request = run.request
-        try:
-            fields = self._solve(run)
-        except Exception as err:  # the session ends with its reason; the planner keeps serving
-            if not isinstance(err, (RemoteError, MessageError, ValueError, RuntimeError)):
-                log.exception("session %s failed", sid)
-            fields = dict(
-                end=_end_of(err),
-                status=str(err) or type(err).__name__,
-                success=False,
-                accepted=False,
-                teaching_effort=run.critic.shown,
-                path_length=0.0,
-                iterations=run.critic.shown,
-                trajectory=np.zeros((0, 8)),
-            )
-        result = ResultMsg(
-            session=sid,
-            world=request.world,
-            planner=self.ident,
-            method=request.method,
-            wall_time=time.monotonic() - run.started,
-            **fields,
-        )
-        with self._lock:
-            run.result = result
-            run.finished = time.monotonic()
-        self.session.put(self.keys.session(sid, "result"), encode(result))
-        log.info(
-            "session %s ended: %s, teaching effort %d, path length %.2f rad, %.1f s "
-            "(%.3f s waiting for %d critiques)",
-            sid,
-            result.status,
-            result.teaching_effort,
-            result.path_length,
-            result.wall_time,
-            run.critic.waited,
-            run.critic.shown,
-        )
-
-    def _solve(self, run: SessionRun) -> dict[str, Any]:
-        """Fetch the world's problem and map, run the method in a worker process, relay reviews.
-
-        The method runs in its own process because long native calls (pinocchio, PIQP) hold
-        the GIL for seconds, which would starve this process's zenoh callbacks (measured: 3.9 s).
-        """
-        request = run.request
-        started = time.perf_counter()
-        problem = self._fetch(request.world, "problem", ProblemMsg)
-        observation = self._fetch(request.world, "observation", Observation)
-        log.info(
-            "session %s: problem and map of %s fetched in %.3f s",
-            run.critic.info.session,
-            request.world,
-            time.perf_counter() - started,
-        )
-        info = run.critic.info
-        run.critic.info = replace(info, joint_names=problem.joint_names)
-        here, there = _SPAWN.Pipe()
-        worker = _SPAWN.Process(
-            target=session_worker,
-            args=(there, request, encode(problem), encode(observation)),
-            name=f"blind-session-{info.session}",
-            daemon=True,
-        )
-        worker.start()
-        there.close()
-        try:
-            while True:
-                if not here.poll(0.5):
-                    if not worker.is_alive():
-                        raise WorkerDiedError(f"session worker exited with code {worker.exitcode}")
-                    if self.stop.is_set():
-                        raise SessionStoppedError("planner stopped while planning")
-                    continue
-                kind, body = here.recv()
-                if kind == "review":
-                    here.send(run.critic.review(body))
-                elif kind == "error":
-                    raise PlanningFailedError(body)
-                else:
-                    return body
-        finally:
-            here.close()
-            worker.join(2.0)
-            if worker.is_alive():
-                worker.kill()
-                worker.join(5.0)
-
-    def _fetch(self, world: str, what: str, cls: type) -> object:
-        """Query a world's problem or observation, retrying until world_timeout."""
-        deadline = time.monotonic() + self.cfg.world_timeout
-        while True:
-            try:
-                return query(self.session, self.keys.world(world, what), cls, timeout=5.0)
-            except RemoteError as err:
-                if self.stop.is_set() or time.monotonic() > deadline:
-                    raise WorldUnavailableError(f"world {world!r} did not answer: {err}") from err
-                self.stop.wait(0.5)
+            old = [s for s, r in self.runs.items() if r.result is not None and r.finished < cutoff]
+            for sid in old:
+                for handle in self.runs.pop(sid).handles:
+                    handle.undeclare()
+        gone = self.log.compact(cutoff)
+        if gone:
+            log.info("compacted the log: %d finished sessions forgotten", gone)
 
     def shutdown(self, timeout: float = 10.0) -> None:
-        """Stop the sessions (each ends with a result) and wait for their threads."""
+        """Stop: running sessions stay in the log to be resumed; wait for their threads."""
         self.stop.set()
-        for thread in self._threads:
+        with self._lock:
+            threads = list(self._threads.values())
+        for thread in threads:
             thread.join(timeout)
         with self._lock:
+            left = [r.sid for r in self.runs.values() if r.result is None]
             for run in self.runs.values():
-                run.status.undeclare()
+                for handle in run.handles:
+                    handle.undeclare()
+        self.critics.close()
+        self.log.close()
+        if left:
+            log.info("stopped; %d sessions left in %s to resume: %s", len(left), self.folder, left)
 
 
 def serve(
@@ -378,13 +369,20 @@ def serve(
     stop: threading.Event,
     ready: Callable[[], None] = lambda: None,
 ) -> None:
-    """Serve sessions on session until stop is set, then end them (each with a result)."""
+    """Serve sessions on session until stop is set; unfinished sessions are resumed from the
+    planner's log on start and left in it on stop."""
     service = PlannerService(session, keys, ident, cfg)
     handles = service.declare()
+    service.resume()
     token = session.liveliness().declare_token(keys.alive("planner", ident))
+    log.info("session log and experience graphs in %s", service.folder)
     ready()
-    wait_for_signal(stop)
+    tidy = time.monotonic() + HOUSEKEEPING
+    while not stop.wait(0.5):  # wakes often: a signal's Python handler runs on this thread
+        if time.monotonic() > tidy:
+            service.housekeeping()
+            tidy = time.monotonic() + HOUSEKEEPING
     token.undeclare()
-    service.shutdown()
     for handle in handles:
         handle.undeclare()
+    service.shutdown()

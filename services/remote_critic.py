@@ -2,7 +2,9 @@
 
 `RemoteCritic.review` puts a `CandidateMsg` and puts it again every `repeat` seconds until a
 valid critique of that iteration is offered, so a critic that joins late or restarts still sees
-it (docs/protocol.md, step 4). Critiques arrive from a zenoh callback through `offer`.
+it (docs/protocol.md, step 4). Critiques arrive from a zenoh callback through `offer`. Between
+puts it calls the session's `check`, which raises to end the wait (the planner stopping, the
+session cancelled, the critic absent).
 """
 
 from __future__ import annotations
@@ -14,15 +16,10 @@ from dataclasses import dataclass
 
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from services.messages import CandidateMsg, CritiqueMsg
-from services.wire import encode
 
 
 class CriticTimeoutError(RuntimeError):
     """No critique of the awaited iteration arrived in time."""
-
-
-class SessionStoppedError(RuntimeError):
-    """The planner is shutting down while a critique is awaited."""
 
 
 @dataclass(frozen=True)
@@ -51,77 +48,73 @@ class SessionInfo:
     budget: int
     joint_names: tuple[str, ...]
 
-
-class RemoteCritic:
-    """A `blind_engine.critique.Critic` whose verdicts come over zenoh."""
-
-    def __init__(
-        self,
-        info: SessionInfo,
-        publish: Callable[[bytes], None],
-        cfg: RemoteCriticCfg,
-        stop: threading.Event,
-    ) -> None:
-        """Put candidates with `publish`; give up when `stop` is set."""
-        self.info = info
-        self.cfg = cfg
-        self._publish = publish
-        self._stop = stop
-        self._lock = threading.Lock()
-        self._arrived = threading.Event()
-        self._awaiting: tuple[int, int] | None = None
-        self._answer: CritiqueMsg | None = None
-        #: candidates put so far (the teaching effort when the session ends)
-        self.shown = 0
-        #: iteration of the last candidate put, 0 before the first
-        self.iteration = 0
-        #: seconds spent waiting for critiques (for the overhead measurement)
-        self.waited = 0.0
-
-    def review(self, candidate: Candidate) -> Accept | Critique:
-        """Put the candidate until its critique comes (CriticTimeoutError, SessionStoppedError)."""
-        i = self.info
-        message = CandidateMsg(
-            session=i.session,
-            world=i.world,
-            critic=i.critic,
-            planner=i.planner,
-            method=i.method,
+    def message(self, candidate: Candidate) -> CandidateMsg:
+        """The wire message of one of the session's candidates."""
+        return CandidateMsg(
+            session=self.session,
+            world=self.world,
+            critic=self.critic,
+            planner=self.planner,
+            method=self.method,
             iteration=candidate.iteration,
-            budget=i.budget,
-            joint_names=i.joint_names,
+            budget=self.budget,
+            joint_names=self.joint_names,
             trajectory=candidate.trajectory,
             segment_steps=candidate.segment_steps,
             ee_positions=candidate.ee_positions,
         )
-        payload = encode(message)
+
+
+def verdict(critique: CritiqueMsg) -> Accept | Critique:
+    """The engine's verdict of a wire critique."""
+    return Accept() if critique.accept else Critique(critique.labels)
+
+
+class RemoteCritic:
+    """Waits for the critiques of one session's candidates, which come over zenoh."""
+
+    def __init__(
+        self,
+        publish: Callable[[bytes], None],
+        cfg: RemoteCriticCfg,
+        check: Callable[[], None],
+    ) -> None:
+        """Put candidates with `publish`; between puts call `check`, which raises to give up."""
+        self.cfg = cfg
+        self._publish = publish
+        self._check = check
+        self._lock = threading.Lock()
+        self._arrived = threading.Event()
+        self._awaiting: tuple[int, int, str] | None = None
+        self._answer: CritiqueMsg | None = None
+        #: seconds spent waiting for critiques (for the overhead measurement)
+        self.waited = 0.0
+
+    def review(self, message: CandidateMsg, payload: bytes) -> CritiqueMsg:
+        """Put the candidate (its encoded payload) until its critique comes, and return it
+        (CriticTimeoutError, or what `check` raises)."""
         with self._lock:
-            self._awaiting = (candidate.iteration, candidate.n_segments, message.digest)
+            self._awaiting = (message.iteration, len(message.segment_steps), message.digest)
             self._answer = None
             self._arrived.clear()
-        self.shown += 1
-        self.iteration = candidate.iteration
         start = time.monotonic()
         try:
             while True:
                 self._publish(payload)
                 if self._arrived.wait(self.cfg.repeat):
                     break
-                if self._stop.is_set():
-                    raise SessionStoppedError(
-                        f"planner stopped while awaiting {candidate.iteration}"
-                    )
+                self._check()
                 if time.monotonic() - start > self.cfg.timeout:
                     raise CriticTimeoutError(
-                        f"critic timed out: no critique of iteration {candidate.iteration} "
+                        f"critic timed out: no critique of iteration {message.iteration} "
                         f"within {self.cfg.timeout} s"
                     )
         finally:
             self.waited += time.monotonic() - start
-        with self._lock:
-            answer, self._awaiting = self._answer, None
+            with self._lock:
+                answer, self._awaiting = self._answer, None
         assert answer is not None
-        return Accept() if answer.accept else Critique(answer.labels)
+        return answer
 
     def offer(self, critique: CritiqueMsg) -> str | None:
         """Take a critique from the wire; the reason it was ignored, or None if it was taken."""

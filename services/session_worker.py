@@ -1,5 +1,10 @@
 """The body of a session's worker process: the method runs here, away from the planner's zenoh
-callbacks, and asks the planner process for each review over a pipe."""
+callbacks, and asks the planner process for each review over a pipe.
+
+Messages to the planner: `("experience", npz bytes | reason)` once, when the worker was asked to
+plan the session's G_exp; `("review", Candidate)` per candidate (the answer is an `Accept` or a
+`Critique`); then `("result", fields of ResultMsg)` or `("error", text)`.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +22,13 @@ from services.zenoh_config import die_with_parent
 
 if TYPE_CHECKING:
     from blind_engine.loop.critique import Accept, Candidate, Critique
+    from blind_engine.loop.episode import EpisodeResult
 
 log = logging.getLogger(__name__)
+
+#: what the planner gives a worker for a graph method: the G_exp to reuse (npz bytes), why there
+#: is none (str), or None: plan it from the request's graph seed and send it back
+Experience = bytes | str | None
 
 
 class PipeCritic:
@@ -33,8 +43,27 @@ class PipeCritic:
         return self.conn.recv()
 
 
+def result_fields(outcome: EpisodeResult) -> dict:
+    """The ResultMsg fields of a method's outcome (the wire's stand-ins for "none")."""
+    shown = len(outcome.records)
+    return dict(
+        end=SessionEnd(outcome.end.value),
+        status=outcome.status,
+        success=bool(outcome.success),
+        accepted=any(r.labels is None for r in outcome.records),
+        teaching_effort=int(shown if outcome.teaching_effort is None else outcome.teaching_effort),
+        path_length=float(outcome.path_length or 0.0),
+        iterations=shown,
+        trajectory=np.zeros((0, 8)) if outcome.trajectory is None else outcome.trajectory,
+    )
+
+
 def session_worker(
-    conn: Connection, request: SolveRequest, problem: bytes, observation: bytes
+    conn: Connection,
+    request: SolveRequest,
+    problem: bytes,
+    observation: bytes,
+    experience: Experience,
 ) -> None:
     """Body of a session's worker process: run the method, send back the result fields."""
     die_with_parent()
@@ -42,9 +71,11 @@ def session_worker(
     try:
         from blind_engine.map.occupancy import OccupancyGrid
         from blind_engine.methods.config import MethodCfg
+        from blind_engine.methods.experience import plan_experience
         from blind_engine.methods.problem import Problem
-        from blind_engine.methods.registry import make_method
+        from blind_engine.methods.registry import make_method, no_experience_result
         from blind_engine.methods.world import World
+        from blind_engine.task.experience import ExperienceGraph, NoExperienceError
         from services.scene_messages import task_settings
         from sim_scenes.robot import planning_geometry
 
@@ -53,43 +84,37 @@ def session_worker(
         grid = OccupancyGrid(seen.grid_origin, seen.resolution, seen.grid_states)
         geometry = planning_geometry((float(task.head[0]), float(task.head[1])))
         base = MethodCfg()
-        blind_cfg = replace(base.blind, budget=request.budget, features=request.features)
-        method = make_method(request.method, replace(base, blind=blind_cfg))
+        cfg = replace(
+            base, blind=replace(base.blind, budget=request.budget, features=request.features)
+        )
+        method = make_method(request.method, cfg)
+        world = World(geometry, grid, base.trajopt)
+        posed = Problem(
+            task.start_q, task.goal_q, task.start_pose, task.goal_pose, grid, task_settings(task)
+        )
+        graph = None
+        if method.uses_experience:
+            if experience is None:  # G_exp of the world, as the evaluation plans it (line 2)
+                try:
+                    rng = np.random.default_rng(request.graph_seed)
+                    experience = plan_experience(world, posed, cfg, rng).to_npz_bytes()
+                except NoExperienceError as err:
+                    experience = str(err)
+                conn.send(("experience", experience))
+            if isinstance(experience, str):
+                outcome = no_experience_result(request.method, cfg, experience)
+                conn.send(("result", result_fields(outcome)))
+                return
+            graph = ExperienceGraph.from_npz_bytes(experience)
         outcome = method.run(
-            World(geometry, grid, base.trajopt),
-            Problem(
-                start=task.start_q,
-                goal=task.goal_q,
-                start_pose=task.start_pose,
-                goal_pose=task.goal_pose,
-                grid=grid,
-                task=task_settings(task),
-            ),
+            world,
+            replace(posed, experience=graph),
             PipeCritic(conn),
             np.random.default_rng(request.seed),
         )
-        shown = len(outcome.records)
-        conn.send(
-            (
-                "result",
-                dict(
-                    end=SessionEnd(outcome.end.value),
-                    status=outcome.status,
-                    success=bool(outcome.success),
-                    accepted=any(r.labels is None for r in outcome.records),
-                    teaching_effort=int(
-                        shown if outcome.teaching_effort is None else outcome.teaching_effort
-                    ),
-                    path_length=float(outcome.path_length or 0.0),
-                    iterations=shown,
-                    trajectory=np.zeros((0, 8))
-                    if outcome.trajectory is None
-                    else outcome.trajectory,
-                ),
-            )
-        )
+        conn.send(("result", result_fields(outcome)))
     except (EOFError, BrokenPipeError):
-        return  # the planner ended the session (critic timeout, shutdown)
+        return  # the planner ended the session (critic timeout, cancel, shutdown)
     except Exception as err:  # reported to the planner, which ends the session with it
         log.exception("session worker failed")
         conn.send(("error", f"planning failed: {type(err).__name__}: {err}"))

@@ -10,11 +10,12 @@ from __future__ import annotations
 import ctypes
 import json
 import logging
+import queue
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TypeVar
@@ -38,6 +39,10 @@ log = logging.getLogger(__name__)
 
 class RemoteError(RuntimeError):
     """A query got an error reply, or no reply at all."""
+
+
+class StopRequested(Exception):  # noqa: N818 (not an error: the person asked to stop)
+    """A wait was given up because its stop event was set (Ctrl-C, SIGTERM)."""
 
 
 @dataclass(frozen=True)
@@ -147,10 +152,46 @@ def open_session(cfg: ZenohCfg) -> Iterator[zenoh.Session]:
         ) from None
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    closed = threading.Event()
+    if cfg.connect and cfg.mode != "router":
+        threading.Thread(
+            target=_watch_rendezvous, args=(session, cfg.connect, closed), daemon=True
+        ).start()
     try:
         yield session
     finally:
+        closed.set()
         session.close()
+
+
+#: seconds before a process that reaches no peer or router says so, and between reminders
+RENDEZVOUS_GRACE: float = 5.0
+RENDEZVOUS_REMINDER: float = 60.0
+
+
+def _watch_rendezvous(
+    session: zenoh.Session, endpoints: tuple[str, ...], closed: threading.Event
+) -> None:
+    """Say (in the log) what a process waits for while it reaches no peer or router: in peer
+    mode the process that listens on the connect endpoint (the world, by default) is the only
+    rendezvous, and one started after it stopped would otherwise wait in silence."""
+    wait, warned = RENDEZVOUS_GRACE, False
+    while not closed.wait(wait):
+        try:
+            connected = bool(session.info.peers_zid() or session.info.routers_zid())
+        except Exception:  # the session is closing
+            return
+        if connected:
+            if warned:
+                log.warning("connected through %s", ", ".join(endpoints))
+            wait, warned = RENDEZVOUS_GRACE, False
+        else:
+            log.warning(
+                "reaching no peer or router: waiting for a process listening on %s (the world or "
+                "a router; in peer mode the others connect through it)",
+                ", ".join(endpoints),
+            )
+            wait, warned = RENDEZVOUS_REMINDER, True
 
 
 def wait_for_signal(stop: threading.Event) -> None:
@@ -173,19 +214,51 @@ def stop_on_signals() -> threading.Event:
     return stop
 
 
-def alive(session: zenoh.Session, keys: Keys, role: str, ident: str, timeout: float) -> list[str]:
+def alive(
+    session: zenoh.Session,
+    keys: Keys,
+    role: str,
+    ident: str,
+    timeout: float,
+    stop: threading.Event | None = None,
+) -> list[str]:
     """Ids of the live processes of a role matching ident (`*` for any), sorted; waits up to
-    timeout s for one, since a process's declarations reach a new peer only after it connects."""
+    timeout s for one, since a process's declarations reach a new peer only after it connects
+    (StopRequested as soon as stop is set)."""
+    import zenoh
+
     prefix = keys.alive(role, "")
     deadline = time.monotonic() + timeout
     while True:
-        replies = session.liveliness().get(keys.alive(role, ident), timeout=2.0)
-        names = sorted({str(r.ok.key_expr)[len(prefix) :] for r in replies if r.ok is not None})
+        replies: queue.Queue[zenoh.Reply | None] = queue.Queue()
+        handler = zenoh.handlers.Callback(replies.put, lambda put=replies.put: put(None))
+        session.liveliness().get(keys.alive(role, ident), handler, timeout=2.0)
+        names: set[str] = set()
+        while (reply := _next(replies, stop)) is not None:
+            if reply.ok is not None:
+                names.add(str(reply.ok.key_expr)[len(prefix) :])
         if names:
-            return names
+            return sorted(names)
         if time.monotonic() > deadline:
-            raise RemoteError(f"no {keys.alive(role, ident)} alive after {timeout} s")
-        time.sleep(0.2)
+            alone = not (session.info.peers_zid() or session.info.routers_zid())
+            hint = " (this process reaches no peer or router: is the world or router up?)"
+            raise RemoteError(
+                f"no {keys.alive(role, ident)} alive after {timeout} s{hint if alone else ''}"
+            )
+        if stop is None:
+            time.sleep(0.2)
+        elif stop.wait(0.2):
+            raise StopRequested(f"stopped while waiting for {keys.alive(role, ident)}")
+
+
+def _next(replies: queue.Queue, stop: threading.Event | None) -> object:
+    """The next item of a reply queue, waiting in Python (StopRequested when stop is set)."""
+    while True:
+        try:
+            return replies.get(timeout=0.1)
+        except queue.Empty:
+            if stop is not None and stop.is_set():
+                raise StopRequested("stopped while waiting for a reply") from None
 
 
 def die_with_parent() -> None:
@@ -198,17 +271,35 @@ def die_with_parent() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def ask(
+    session: zenoh.Session,
+    key: str,
+    deliver: Callable[[zenoh.Reply | None], None],
+    request: Message | None = None,
+    timeout: float = 10.0,
+) -> None:
+    """Get key without waiting: `deliver` gets each reply, then None when the get is over."""
+    import zenoh
+
+    payload = encode(request) if request is not None else None
+    handler = zenoh.handlers.Callback(deliver, lambda: deliver(None))
+    session.get(key, handler, payload=payload, timeout=timeout)
+
+
 def query(
     session: zenoh.Session,
     key: str,
     cls: type[M],
     request: Message | None = None,
     timeout: float = 10.0,
+    stop: threading.Event | None = None,
 ) -> M:
-    """Get key (with request as payload) and decode the first reply; RemoteError otherwise."""
-    payload = encode(request) if request is not None else None
+    """Get key (with request as payload) and decode the first reply; RemoteError otherwise, and
+    StopRequested as soon as stop is set (the wait is in Python, so signal handlers run)."""
+    replies: queue.Queue[zenoh.Reply | None] = queue.Queue()
+    ask(session, key, replies.put, request, timeout)
     errors = []
-    for reply in session.get(key, payload=payload, timeout=timeout):
+    while (reply := _next(replies, stop)) is not None:
         if reply.ok is not None:
             try:
                 return decode(cls, reply.ok.payload.to_bytes())
@@ -217,6 +308,37 @@ def query(
         else:
             errors.append(reply.err.payload.to_string())
     raise RemoteError(f"get {key}: {'; '.join(errors) or f'no reply within {timeout} s'}")
+
+
+class Presence:
+    """The ids of one role that hold a liveliness token now, kept current by a liveliness
+    subscriber (with the tokens already there when it is declared)."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, role: str) -> None:
+        self._prefix = keys.alive(role, "")
+        self._lock = threading.Lock()
+        self._ids: set[str] = set()
+        self._sub = session.liveliness().declare_subscriber(
+            keys.alive(role, "*"), self._on_token, history=True
+        )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        import zenoh
+
+        ident = str(sample.key_expr)[len(self._prefix) :]
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._ids.add(ident)
+            else:
+                self._ids.discard(ident)
+
+    def __contains__(self, ident: object) -> bool:
+        with self._lock:
+            return ident in self._ids
+
+    def close(self) -> None:
+        """Undeclare the subscriber."""
+        self._sub.undeclare()
 
 
 def reply_with(query_: zenoh.Query, make: object, what: str) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -40,3 +41,12 @@ def processes(tmp_path: Path) -> Iterator[Processes]:
 def module_processes(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Processes]:
     """Processes shared by the tests of one module, stopped at its end."""
     yield from stopped(tmp_path_factory.mktemp("processes"))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_state_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Planners started by the tests keep their session logs in a folder of this test run
+    (XDG_STATE_HOME, which child processes inherit), never in the user's own."""
+    folder = tmp_path_factory.mktemp("state")
+    os.environ["XDG_STATE_HOME"] = str(folder)
+    return folder

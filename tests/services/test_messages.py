@@ -133,9 +133,12 @@ def test_critique_labels_must_match_verdict() -> None:
         )
     with pytest.raises(MessageError, match="digest must be 32 hex digits"):
         CritiqueMsg("s", "c", 2, "nothex", True, ())
-    with pytest.raises(MessageError, match="budget and seed must be >= 0"):
+    with pytest.raises(MessageError, match="budget, seed and graph_seed must be >= 0"):
         SolveRequest("w", "c", "blind", -1, 0, "")
+    with pytest.raises(MessageError, match="graph_seed must be >= 0"):
+        SolveRequest("w", "c", graph_seed=-1)
     assert SolveRequest("w", "c").budget == 0  # the planner's default
+    assert SolveRequest("w", "c", graph_seed=2**64 - 1).graph_seed == 2**64 - 1  # a world seed
 
 
 def test_keys_name_the_session() -> None:

@@ -40,7 +40,9 @@ def system(
     module_processes: Processes, running_with: Callable[[str], list[int]]
 ) -> Iterator[System]:
     """`blind world` (Box, nominal) and `blind planner` as processes for the tests of this file."""
-    yield from running_system(module_processes, running_with, ("--repeat", "0.5"))
+    # the console of the tests below joins its session minutes after it started
+    planner_args = ("--repeat", "0.5", "--join-timeout", "600")
+    yield from running_system(module_processes, running_with, planner_args)
 
 
 def tampered(message: Message, **fields: object) -> bytes:
@@ -80,13 +82,16 @@ def test_bad_messages_on_every_key_are_refused_and_logged(system: System, waitin
     procs.start("oracle", ["critic", "oracle", "--id", "oracle", "--world", WORLD, *system.common])
     procs.wait_for("oracle", "ready", 60.0)
 
-    good = SolveRequest(WORLD, "oracle", "blind", 20, 0, "")
+    good = SolveRequest(WORLD, "oracle", "blind", 20, 0, "", 0)
     solve = keys.solve("p1")
     assert "not msgpack" in system.errors(solve, b"\xc1junk")[0]
     assert "v must be 1" in system.errors(solve, tampered(good, v=7))[0]
     assert "world must match" in system.errors(solve, tampered(good, world="a/b"))[0]
     assert "method must be one of" in system.errors(solve, tampered(good, method="magic"))[0]
-    assert "budget and seed must be >= 0" in system.errors(solve, tampered(good, budget=-1))[0]
+    assert (
+        "budget, seed and graph_seed must be >= 0"
+        in system.errors(solve, tampered(good, budget=-1))[0]
+    )
     assert "seed must be an integer" in system.errors(solve, tampered(good, seed=math.nan))[0]
     # a session's status is answered by its owner alone: nobody answers for an unknown one
     assert system.errors(keys.session("nosuch", "status"), None, timeout=2.0) == []
