@@ -49,7 +49,8 @@ class SegmentRow:
     end: tuple[float, float, float]
     #: smallest distance from the gripper to an observed occupied voxel centre, metres (inf: none)
     clearance: float
-    #: share of the segment's gripper positions in unknown (or unmapped) space, 0..1
+    #: share of the segment's gripper positions in unknown (or unmapped) space, 0..1; NaN when
+    #: there is no map (the world did not give it)
     unknown: float
 
 
@@ -84,7 +85,7 @@ def segment_rows(
     occupied = grid.occupied_points() if grid is not None else np.zeros((0, 3))
     tree = cKDTree(occupied) if len(occupied) else None
     clear = tree.query(ee)[0] if tree is not None else np.full(len(ee), np.inf)
-    unknown = grid.state_at(ee) == UNKNOWN if grid is not None else np.ones(len(ee), bool)
+    unknown = grid.state_at(ee) == UNKNOWN if grid is not None else np.full(len(ee), np.nan)
     rows = []
     for k, (a, b) in enumerate(np.asarray(segment_steps, dtype=int)):
         rows.append(
@@ -112,9 +113,9 @@ def format_table(rows: list[SegmentRow]) -> str:
     for r in rows:
         steps = f"{r.steps[0]}-{r.steps[1]}"
         clear = f"{r.clearance:7.3f}" if np.isfinite(r.clearance) else f"{'none':>7}"
+        unknown = f"{r.unknown:7.0%}" if np.isfinite(r.unknown) else f"{'no map':>7}"
         lines.append(
-            f"{r.index:>3}  {steps:>7}  {_xyz(r.start):>19}  {_xyz(r.end):>19}  "
-            f"{clear}  {r.unknown:7.0%}"
+            f"{r.index:>3}  {steps:>7}  {_xyz(r.start):>19}  {_xyz(r.end):>19}  {clear}  {unknown}"
         )
     return "\n".join(lines)
 

@@ -29,6 +29,9 @@ from services.zenoh_config import ANY_LOOPBACK, ZenohCfg
 if TYPE_CHECKING:
     from services.messages import ResultMsg, SolveRequest
 
+#: seconds the demo waits for its world to be built and sensed
+WORLD_WAIT: float = 600.0
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `blind demo`."""
@@ -114,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     request = SolveRequest(wid, "oracle", **given(args, method="method", seed="seed"))
     secrets_folder = tempfile.TemporaryDirectory(prefix="blind-demo-secure-")
     with secrets_folder:
+        state = Path(secrets_folder.name) / "planner"
         if args.secure:
             topology = _secure(prefix, args.port, wid, Path(secrets_folder.name))
         else:
@@ -128,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
                 "--variation",
                 str(world.variation),
             ],
-            "planner": ["planner", "--id", "planner", "--world-timeout", "600"],
+            # a log of its own: the sessions of an earlier demo are not for this one's world
+            "planner": ["planner", "--id", "planner", "--state-dir", str(state)],
             "oracle": ["critic", "oracle", "--id", "oracle", "--world", wid, "--wait", "600"],
         }
         if "router" in topology.options:
@@ -189,7 +194,7 @@ def _solve(
         solve_remote,
         write_record,
     )
-    from services.zenoh_config import Keys, RemoteError, open_session
+    from services.zenoh_config import Keys, RemoteError, alive, open_session
 
     keys = Keys(own.prefix)
     timing = FollowCfg(planner_wait=120.0, session_timeout=timeout)
@@ -198,6 +203,8 @@ def _solve(
 
         def solve() -> None:
             try:
+                # the planner fetches the world when it takes the session: wait until it is up
+                alive(zs, keys, "world", request.world, WORLD_WAIT)
                 record = solve_remote(
                     zs, keys, request, None, timing, lambda e: print(describe(e), flush=True)
                 )

@@ -10,18 +10,20 @@ Records go to the same `episodes.jsonl` (resumable, `via: "zenoh"`; a directory 
 in-process records is refused) and the same report. What the services cannot give is missing
 from them: per iteration only `iteration`, `labels`, `bad_segments` and `critic` are kept (no
 oracle contacts, goal check, timings, weights or guidance path), and there is no `reward_graph`,
-so no reward plot. Graph methods plan their own
-G_exp from the session seed in the planner (the planner takes no experience file), so their
-numbers differ from the in-process ones, which share one G_exp per world. `wall_time` is the
-planner's session time (worker start, world fetch and critique round trips included);
-`prepare_time` is the world's and oracle's start-up, charged to the world's first episode.
-A service that dies ends the evaluation with ServiceDiedError; finished episodes stay recorded.
+so no reward plot. Graph methods use the G_exp of the evaluation's shared-graph protocol: each
+session names its world's seed (`world_seed`) as its graph seed, the planner plans that G_exp
+once per world and shares it, so the records are those of the in-process evaluation in every
+field they hold. `wall_time` is the planner's session time (worker start, world fetch and
+critique round trips included); `prepare_time` is the world's and oracle's start-up, charged to
+the world's first episode. A service that dies ends the evaluation with ServiceDiedError;
+finished episodes stay recorded.
 """
 
 from __future__ import annotations
 
 import os
 import queue
+import shutil
 import signal
 import threading
 import time
@@ -33,7 +35,14 @@ from typing import Any
 
 from tqdm import tqdm
 
-from clients.eval_plan import RECORDS_FILE, Episode, EvalCfg, load_records, plan_episodes
+from clients.eval_plan import (
+    RECORDS_FILE,
+    Episode,
+    EvalCfg,
+    load_records,
+    plan_episodes,
+    world_seed,
+)
 from clients.eval_pool import record_outcomes
 from clients.evaluation import EvalResult
 from clients.processes import ProcessGroup, free_port
@@ -130,7 +139,8 @@ def episode_record(
         "budget": cfg.budget,
         "success": result.success,
         "status": result.status,
-        "teaching_effort": result.teaching_effort if result.accepted else None,
+        # TRAJOPT has no critique loop: its in-process records hold no effort
+        "teaching_effort": None if episode.method == "trajopt" else result.teaching_effort,
         "path_length": result.path_length if approved is not None else None,
         "wall_time": result.wall_time,
         "prepare_time": prepare_time,
@@ -158,6 +168,7 @@ def _run_world(
     """Start a world and its oracle, run its episodes on the planners, stop them; outcomes."""
     task, variation = world
     wid, oracle = f"{task}-v{variation}", f"oracle-{task}-v{variation}"
+    graph_seed = world_seed(cfg.seed, task, variation)
     started = time.perf_counter()
     services.start(wid, ["world", "--id", wid, "--task", task, "--variation", str(variation)])
     services.start(
@@ -184,7 +195,7 @@ def _run_world(
                 except queue.Empty:
                     return
                 request = SolveRequest(
-                    wid, oracle, episode.method, cfg.budget, episode.seed, cfg.features
+                    wid, oracle, episode.method, cfg.budget, episode.seed, cfg.features, graph_seed
                 )
                 try:
                     log = solve_remote(session, keys, request, planner, timing)
@@ -227,8 +238,8 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
     inprocess = sorted(key for key, rec in done.items() if rec.get("via") != "zenoh")
     if inprocess:
         raise ValueError(
-            f"{path} holds in-process records (first {inprocess[0]}, {len(inprocess)} in all); "
-            "their graph methods share one G_exp per world, sessions do not: use another --out"
+            f"{path} holds in-process records (first {inprocess[0]}, {len(inprocess)} in all), "
+            "with fields sessions cannot give: use another --out"
         )
     todo = [e for e in planned if e.key not in done]
     worlds: dict[tuple[str, int], list[Episode]] = {}
@@ -243,7 +254,11 @@ def run_zenoh_evaluation(cfg: EvalCfg, zcfg: ZenohEvalCfg) -> EvalResult:
             tqdm(total=len(planned), initial=initial, unit="episode", **bars) as bar,
         ):
             for i in range(zcfg.planners):
-                services.start(f"planner{i}", ["planner", "--id", f"planner{i}"])
+                state = str(services.folder / f"planner{i}-state")
+                shutil.rmtree(state, ignore_errors=True)  # an earlier run's sessions are not ours
+                services.start(
+                    f"planner{i}", ["planner", "--id", f"planner{i}", "--state-dir", state]
+                )
             for i in range(zcfg.planners):
                 wait_alive(services, session, keys, "planner", f"planner{i}", zcfg.startup_timeout)
             for world, episodes in worlds.items():

@@ -57,3 +57,9 @@ def test_table_reports_clearance_and_unknown_share() -> None:
     assert rows[0].clearance == pytest.approx(0.5)
     table = format_table(rows)
     assert "67%" in table and "0.500" in table and table.count("\n") == 2
+
+
+def test_a_table_without_the_world_says_no_map() -> None:
+    ee = np.array([[0.05, 0.55, 0.15], [0.45, 0.55, 0.15], [0.45, 0.55, 0.75]])
+    table = format_table(segment_rows(ee, np.array([[0, 1], [1, 2]]), None))
+    assert table.count("no map") == 2 and "100%" not in table and "none" in table

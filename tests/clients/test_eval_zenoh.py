@@ -13,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from clients.eval_check import first_difference
 from clients.eval_plan import RECORDS_FILE, EvalCfg, plan_episodes
 from clients.eval_zenoh import ZenohEvalCfg, run_zenoh_evaluation
+from clients.evaluation import run_evaluation
 from clients.processes import ServiceDiedError
 
 
@@ -107,3 +109,29 @@ def test_records_of_an_in_process_evaluation_are_not_resumed(tmp_path: Path) -> 
 def test_bad_service_settings_are_refused() -> None:
     with pytest.raises(ValueError, match="planners >= 1"):
         ZenohEvalCfg(planners=0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_graph_methods_via_zenoh_reproduce_the_in_process_records(tmp_path: Path) -> None:
+    """Every graph method on the nominal Box (budget 3 keeps it short), in-process with the
+    shared-graph protocol and through the services: the sessions name the world seed as their
+    graph seed, so each record agrees with the in-process one in every field it holds."""
+    settings = dict(
+        tasks=("box",),
+        methods=("blind", "graph_cartesian", "pblind", "rblind"),
+        variations=(0,),
+        runs=1,
+        workers=1,
+        budget=3,
+        progress=False,
+    )
+    local = run_evaluation(EvalCfg(out=tmp_path / "local", **settings))
+    zcfg = ZenohEvalCfg(planners=1, session_timeout=300.0, startup_timeout=120.0)
+    remote = run_zenoh_evaluation(EvalCfg(out=tmp_path / "zenoh", **settings), zcfg)
+    assert local.errors == remote.errors == ()
+    assert len(remote.records) == len(local.records) == 4
+    for ours, theirs in zip(remote.records, local.records, strict=True):
+        assert ours["method"] == theirs["method"]
+        assert first_difference(ours, theirs) == ("", None, None), ours["method"]
+        assert ours["iterations"], "nothing compared"

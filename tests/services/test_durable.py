@@ -6,6 +6,7 @@ loopback; the critic is scripted in the test process (tests/services/scripted_cr
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -126,7 +127,11 @@ def test_a_killed_then_stopped_planner_resumes_the_session_to_the_same_end(
 ) -> None:
     procs = durable.procs
     durable.critic.held |= {2, 3}
-    sid = durable.solve()
+    argv = ["solve", "--world", WORLD, "--critic", CRITIC, "--method", REQUEST.method, "--seed"]
+    argv += [str(REQUEST.seed), "--planner", PLANNER, "--json", *durable.common]
+    client = procs.start("solve", argv)
+    procs.wait_for("solve", f"on planner {PLANNER}", 60.0)
+    sid = procs.log("solve").split("session ")[1].split()[0]
     durable.wait_candidate(sid, 2)
     procs.children[durable.planner].send_signal(signal.SIGKILL)
     procs.children[durable.planner].wait(10.0)
@@ -149,6 +154,13 @@ def test_a_killed_then_stopped_planner_resumes_the_session_to_the_same_end(
     assert_same_session(durable, sid, reference)
     log = procs.log(durable.planner)
     assert f"session {sid}: resuming at iteration 3 (2 critiques to replay)" in log
+
+    assert client.wait(60.0) == 0, "blind solve rode out both restarts"
+    out = procs.log("solve")
+    assert f"waiting for planner {PLANNER} to answer for session {sid} (no reply)" in out
+    assert f"planner {PLANNER} answers again: session {sid} is running" in out
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert (summary["session"], summary["teaching_effort"]) == (sid, ACCEPT_AT)
 
 
 @pytest.mark.slow

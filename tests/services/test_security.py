@@ -301,3 +301,14 @@ def test_oversized_messages_cost_the_planner_nothing(secure: Secure) -> None:
         assert time.monotonic() < deadline, "the session beside the big messages did not end"
         time.sleep(0.2)
     assert status.result.end in ("accepted", "rejected")
+
+
+@pytest.mark.slow
+def test_only_a_solve_client_may_cancel_a_session(secure: Secure) -> None:
+    sid = _start(secure, "alice")  # nobody answers as alice: the session waits
+    key = secure.keys.session(sid, "cancel")
+    with pytest.raises(RemoteError, match="no reply"):
+        query(secure.session("critic.bob"), key, StatusMsg, timeout=3.0)
+    assert _status(secure, sid).state == "running", "a critic cancelled a session"
+    status = query(secure.session("solve.cli"), key, StatusMsg, timeout=10.0)
+    assert status.state == "finished" and status.result.end == "cancelled"
