@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from clients import bench_transport
+from clients import bench_sessions, bench_transport
 
 #: methods of `blind bench trajopt`, in the order they are printed
 METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
@@ -206,3 +206,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     trajopt.add_argument("--json", action="store_true", help="one JSON object on stdout")
     trajopt.set_defaults(func=bench_trajopt)
     bench_transport.register(commands)
+    bench_sessions.register(commands)

@@ -180,14 +180,18 @@ class PlannerLog:
         """Every session in the log with its steps, oldest first."""
         with self._lock:
             rows = self._db.execute(
-                "SELECT s.sid, s.request, p.data, o.data, s.started, s.finished, s.result "
-                "FROM sessions s JOIN blobs p ON p.digest = s.problem "
-                "JOIN blobs o ON o.digest = s.observation ORDER BY s.started"
+                "SELECT sid, request, problem, observation, started, finished, result "
+                "FROM sessions ORDER BY started"
             ).fetchall()
+            blobs = dict(self._db.execute("SELECT digest, data FROM blobs").fetchall())
             steps = self._db.execute(
                 "SELECT sid, iteration, kind, digest, payload FROM steps"
             ).fetchall()
-        found = {row[0]: LoggedSession(*row) for row in rows}
+        # sessions on one map share one copy of it
+        found = {
+            sid: LoggedSession(sid, request, blobs[p], blobs[o], started, finished, result)
+            for sid, request, p, o, started, finished, result in rows
+        }
         for sid, iteration, kind, digest, payload in steps:
             logged = found[sid]
             if kind == "candidate":

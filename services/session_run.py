@@ -220,6 +220,8 @@ class SessionRunner:
             if not isinstance(err, (RemoteError, MessageError, ValueError, RuntimeError)):
                 log.exception("session %s failed", run.sid)
             fields = ended_by_services(end_of(err), str(err) or type(err).__name__, run)
+        finally:
+            run.problem = run.observation = b""  # the log keeps them for a resume
         self.ctx.finish(run, fields)
 
     def _solve(self) -> dict[str, Any]:

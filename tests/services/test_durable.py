@@ -135,6 +135,8 @@ def test_a_killed_then_stopped_planner_resumes_the_session_to_the_same_end(
     durable.wait_candidate(sid, 2)
     procs.children[durable.planner].send_signal(signal.SIGKILL)
     procs.children[durable.planner].wait(10.0)
+    waiting = f"waiting for planner {PLANNER} to answer for session {sid} (no reply)"
+    procs.wait_for("solve", waiting, 30.0)  # the client notices at its next status query
 
     durable.start_planner("planner-after-kill")  # same id, no other flag: the default log
     log = procs.log(durable.planner)
@@ -157,7 +159,6 @@ def test_a_killed_then_stopped_planner_resumes_the_session_to_the_same_end(
 
     assert client.wait(60.0) == 0, "blind solve rode out both restarts"
     out = procs.log("solve")
-    assert f"waiting for planner {PLANNER} to answer for session {sid} (no reply)" in out
     assert f"planner {PLANNER} answers again: session {sid} is running" in out
     summary = json.loads(out.strip().splitlines()[-1])
     assert (summary["session"], summary["teaching_effort"]) == (sid, ACCEPT_AT)
