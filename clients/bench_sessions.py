@@ -34,7 +34,7 @@ from clients.processes import ProcessGroup, free_port
 from services.messages import SERVICE_ENDS, CandidateMsg, SolveRequest
 from services.zenoh_config import Keys, ZenohCfg, alive, open_session
 
-WORLD, ORACLE = "box0", "oracle"
+ORACLE = "oracle"
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,9 @@ class LoadCfg:
     planners: int = 1
     #: planning method of every session
     method: str = "blind"
+    #: Box variation of the world: in 16 BLIND needs 6 to 20 critiques (the full protocol's
+    #: records), so every session runs long enough to be measured and interrupted
+    variation: int = 16
     #: kill planner0 with SIGKILL in the middle of the run, then start it again
     restart: bool = False
     #: seconds the whole run may take
@@ -126,13 +129,11 @@ class Followed:
     error: str = ""
 
 
-def _follow_one(
-    session: Any, keys: Keys, seed: int, method: str, timeout: float, out: Followed
-) -> None:
+def _follow_one(session: Any, keys: Keys, cfg: LoadCfg, out: Followed) -> None:
     from clients.session_client import FollowCfg, follow, start_session
 
-    cfg = FollowCfg(planner_wait=60.0, session_timeout=timeout, solve_timeout=30.0)
-    request = SolveRequest(WORLD, ORACLE, method, seed=seed)
+    timing = FollowCfg(planner_wait=60.0, session_timeout=cfg.timeout, solve_timeout=30.0)
+    request = SolveRequest(f"box{cfg.variation}", ORACLE, cfg.method, seed=out.seed)
     events: list[tuple[float, str, int]] = []
     out.events = events
 
@@ -141,8 +142,8 @@ def _follow_one(
         events.append((time.monotonic(), kind, event.iteration))
 
     try:
-        out.planner, sid = start_session(session, keys, request, None, cfg)
-        record = follow(session, keys, sid, out.planner, ORACLE, cfg, seen)
+        out.planner, sid = start_session(session, keys, request, None, timing)
+        record = follow(session, keys, sid, out.planner, ORACLE, timing, seen)
         assert record.result is not None
         out.end = record.result.end
     except Exception as err:  # the session is lost; the run goes on and counts it
@@ -181,16 +182,18 @@ def run_load(cfg: LoadCfg) -> dict[str, Any]:
             while "ready" not in services.log("router"):  # clients fail at once without it
                 services.check()
                 time.sleep(0.1)
-            services.start("world", ["world", "--id", WORLD, *client])
+            world = f"box{cfg.variation}"
+            variation = ("--variation", str(cfg.variation))
+            services.start("world", ["world", "--id", world, *variation, *client])
             services.start(
-                "oracle", ["critic", "oracle", "--id", ORACLE, "--world", WORLD, *client]
+                "oracle", ["critic", "oracle", "--id", ORACLE, "--world", world, *client]
             )
             for i in range(cfg.planners):
                 services.start(f"planner{i}", [*_planner_argv(i, slots, state), *client])
             own = ZenohCfg(mode="client", listen=(), connect=(endpoint,), prefix=prefix)
             with open_session(own) as session:
                 keys = Keys(prefix)
-                for role, ident in [("world", WORLD), ("critic", ORACLE)] + [
+                for role, ident in [("world", world), ("critic", ORACLE)] + [
                     ("planner", f"planner{i}") for i in range(cfg.planners)
                 ]:
                     alive(session, keys, role, ident, 300.0)
@@ -214,7 +217,7 @@ def _run(
     threads = [
         threading.Thread(
             target=_follow_one,
-            args=(session, keys, r.seed, cfg.method, cfg.timeout, r),
+            args=(session, keys, cfg, r),
             daemon=True,
         )
         for r in runs
@@ -287,7 +290,7 @@ def bench(args: argparse.Namespace) -> int:
     for planners in args.planners:
         for sessions in args.sessions:
             restart = bool(args.restart_from) and sessions >= args.restart_from
-            fields = given(args, method="method", timeout="timeout")
+            fields = given(args, method="method", timeout="timeout", variation="variation")
             cfg = LoadCfg(sessions=sessions, planners=planners, restart=restart, **fields)
             row = run_load(cfg)
             report.append(row)
@@ -305,6 +308,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--sessions", type=int, nargs="+", default=[8, 16], help="N per run")
     parser.add_argument("--planners", type=int, nargs="+", default=[1, 2], help="P per run")
     parser.add_argument("--method", help="method of every session (default blind)")
+    parser.add_argument("--variation", type=int, help="Box variation of the world (default 16)")
     parser.add_argument(
         "--restart-from",
         type=int,

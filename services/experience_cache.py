@@ -17,6 +17,12 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from services.messages import Observation
 
 #: graphs (or reasons) kept in memory; the rest are read from disk again when needed
 IN_MEMORY: int = 32
@@ -39,6 +45,20 @@ def code_digest() -> str:
                 h.update(str(path.relative_to(root)).encode())
                 h.update(path.read_bytes())
     return h.hexdigest()
+
+
+def map_bytes(observation: Observation) -> bytes:
+    """The observed map as the planner sees it (origin, resolution, voxel states), as bytes: a
+    new sensing of the same map (another `seq` or `stamp`) is the same map."""
+    states = observation.grid_states
+    return b"".join(
+        (
+            observation.grid_origin.tobytes(),
+            np.float64(observation.resolution).tobytes(),
+            np.asarray(states.shape, dtype="<i8").tobytes(),
+            states.tobytes(),
+        )
+    )
 
 
 def graph_key(world: str, problem: bytes, grid: bytes, settings: str, seed: int) -> str:

@@ -153,7 +153,13 @@ class PlannerService:
         finished ones within the retention period answer their status."""
         self.log.compact(time.time() - self.cfg.keep)
         for logged in self.log.sessions():
-            run = self._from_log(logged)
+            try:
+                run = self._from_log(logged)
+            except MessageError as err:  # written by another version of the protocol
+                log.error("session %s of the log cannot be resumed: %s", logged.sid, err)
+                if logged.finished is None:
+                    self.log.finish(logged.sid, b"", time.time())  # compacted after `keep`
+                continue
             if run.result is None:
                 log.info(
                     "session %s: resuming at iteration %d (%d critiques to replay)",
@@ -372,8 +378,8 @@ def serve(
     """Serve sessions on session until stop is set; unfinished sessions are resumed from the
     planner's log on start and left in it on stop."""
     service = PlannerService(session, keys, ident, cfg)
+    service.resume()  # first: the resumed sessions count against max_sessions
     handles = service.declare()
-    service.resume()
     token = session.liveliness().declare_token(keys.alive("planner", ident))
     log.info("session log and experience graphs in %s", service.folder)
     ready()

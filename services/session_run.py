@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from services.experience_cache import ExperienceCache, graph_key
+from services.experience_cache import ExperienceCache, graph_key, map_bytes
 from services.messages import CritiqueMsg, Observation, ResultMsg, SessionEnd, SolveRequest
 from services.remote_critic import (
     CriticTimeoutError,
@@ -30,7 +30,7 @@ from services.remote_critic import (
     verdict,
 )
 from services.session_log import PlannerLog
-from services.session_worker import Experience, session_worker
+from services.session_worker import session_worker
 from services.wire import MessageError, decode, encode
 from services.zenoh_config import RemoteError
 
@@ -177,7 +177,6 @@ class SessionRunner:
         self.run = run
         self._absent_since: float | None = None
         self._claimed: str | None = None
-        self._experience: Experience = None
         self._worker: multiprocessing.process.BaseProcess | None = None
         run.critic = RemoteCritic(
             lambda payload: ctx.publish(run.sid, payload), ctx.cfg.critic, self.check
@@ -225,24 +224,17 @@ class SessionRunner:
         self.ctx.finish(run, fields)
 
     def _solve(self) -> dict[str, Any]:
-        """Get G_exp (shared, or built by this session's worker), run the worker, restart it by
-        replay when it dies."""
+        """Run the worker (a graph method's G_exp is keyed here), restart it by replay when it
+        dies."""
         from blind_engine.methods.registry import make_method
 
         run, ctx = self.run, self.ctx
         key = ""
         if make_method(run.request.method).uses_experience:
-            seen = decode(Observation, run.observation)
-            grid = b"".join(
-                (seen.grid_origin.tobytes(), np.float64(seen.resolution).tobytes(),
-                 np.asarray(seen.grid_states.shape).tobytes(), seen.grid_states.tobytes())
-            )  # fmt: skip
+            grid = map_bytes(decode(Observation, run.observation))
             key = graph_key(
                 run.request.world, run.problem, grid, graph_settings(), run.request.graph_seed
             )
-            self._experience = ctx.cache.fetch_or_claim(run.request.world, key, self.check)
-            if self._experience is None:
-                self._claimed = key
         restarts = 0
         try:
             while True:
@@ -265,8 +257,9 @@ class SessionRunner:
                 ctx.cache.release(self._claimed)
 
     def _relay(self, key: str) -> dict[str, Any]:
-        """Run one worker: answer its reviews (from the log, else from the critic) until its
-        result.
+        """Run one worker: answer its request for G_exp (from the cache, waiting while another
+        session's worker plans it, or "plan it") and its reviews (from the log, else from the
+        critic) until its result.
 
         The method runs in its own process because long native calls (pinocchio, PIQP) hold
         the GIL for seconds, which would starve this process's zenoh callbacks (measured: 3.9 s).
@@ -275,7 +268,7 @@ class SessionRunner:
         here, there = _SPAWN.Pipe()
         worker = _SPAWN.Process(
             target=session_worker,
-            args=(there, run.request, run.problem, run.observation, self._experience),
+            args=(there, run.request, run.problem, run.observation),
             name=f"blind-session-{run.sid}",
             daemon=True,
         )
@@ -299,6 +292,15 @@ class SessionRunner:
                     if kind == "review":
                         here.send(self._review(body))
                         continue
+                    if kind == "experience?":  # another session may be planning it: wait
+                        found = None  # still ours to plan, if an earlier worker of ours died at it
+                        if self._claimed != key:
+                            found = self.ctx.cache.fetch_or_claim(
+                                run.request.world, key, self.check
+                            )
+                            self._claimed = None if found is not None else key
+                        here.send(found)
+                        continue
                 except (EOFError, BrokenPipeError):
                     worker.join(5.0)
                     raise WorkerDiedError(
@@ -306,7 +308,13 @@ class SessionRunner:
                     ) from None
                 if kind == "experience":
                     self.ctx.cache.put(run.request.world, key, body)
-                    self._claimed, self._experience = None, body
+                    self._claimed = None
+                    log.info(
+                        "session %s: planned the G_exp of %s (graph seed %d), shared from now on",
+                        run.sid,
+                        run.request.world,
+                        run.request.graph_seed,
+                    )
                 elif kind == "error":
                     done = True
                     raise PlanningFailedError(body)

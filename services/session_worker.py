@@ -1,9 +1,12 @@
 """The body of a session's worker process: the method runs here, away from the planner's zenoh
 callbacks, and asks the planner process for each review over a pipe.
 
-Messages to the planner: `("experience", npz bytes | reason)` once, when the worker was asked to
-plan the session's G_exp; `("review", Candidate)` per candidate (the answer is an `Accept` or a
-`Critique`); then `("result", fields of ResultMsg)` or `("error", text)`.
+Messages to the planner: for a graph method, once its world is built, `("experience?", None)`,
+answered with the G_exp to reuse (npz bytes), why there is none (str), or None: then the worker
+plans it from the request's graph seed and sends `("experience", npz bytes | reason)`; then
+`("review", Candidate)` per candidate (the answer is an `Accept` or a `Critique`); then
+`("result", fields of ResultMsg)` or `("error", text)`. A worker starts before its G_exp is
+known, so that its start-up overlaps the planning of the G_exp by another session's worker.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: what the planner gives a worker for a graph method: the G_exp to reuse (npz bytes), why there
+#: what the planner answers a graph method's worker: the G_exp to reuse (npz bytes), why there
 #: is none (str), or None: plan it from the request's graph seed and send it back
 Experience = bytes | str | None
 
@@ -59,11 +62,7 @@ def result_fields(outcome: EpisodeResult) -> dict:
 
 
 def session_worker(
-    conn: Connection,
-    request: SolveRequest,
-    problem: bytes,
-    observation: bytes,
-    experience: Experience,
+    conn: Connection, request: SolveRequest, problem: bytes, observation: bytes
 ) -> None:
     """Body of a session's worker process: run the method, send back the result fields."""
     die_with_parent()
@@ -94,6 +93,8 @@ def session_worker(
         )
         graph = None
         if method.uses_experience:
+            conn.send(("experience?", None))
+            experience: Experience = conn.recv()
             if experience is None:  # G_exp of the world, as the evaluation plans it (line 2)
                 try:
                     rng = np.random.default_rng(request.graph_seed)

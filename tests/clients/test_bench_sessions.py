@@ -14,6 +14,7 @@ from clients.cli import main
 @pytest.mark.timeout(300)
 def test_sessions_bench_loses_no_session_across_a_planner_restart(capsys) -> None:
     argv = ["bench", "sessions", "--sessions", "2", "--planners", "2", "--method", "pblind"]
+    argv += ["--variation", "0"]
     assert main([*argv, "--restart-from", "2", "--json"]) == 0
     (row,) = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
     assert row["restart"] and row["restarted_at_s"] is not None

@@ -12,6 +12,7 @@ import signal
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
@@ -172,3 +173,32 @@ def test_a_refused_solve_is_served_by_a_second_planner_and_status_answers_once(
     assert list(slots.session.get(slots.keys.session("pa-0-nosuch", "status"), timeout=2.0)) == []
     slots.slow.release(1)
     assert slots.ended(held, 60.0).result.accepted
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(60)
+def test_a_second_planner_with_the_same_id_leaves_the_first_ones_log_alone(slots: Slots) -> None:
+    child = slots.procs.start("pa-again", ["planner", "--id", "pa", *slots.common])
+    assert child.wait(60.0) == 2
+    assert "is held by another planner (pid" in slots.procs.log("pa-again")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_record_and_picture_are_written_before_an_execution_that_fails(
+    slots: Slots, tmp_path: Path
+) -> None:
+    """Last of this module: it stops the world, which then cannot execute the trajectory."""
+    slots.slow.held.add(1)
+    argv = ["solve", "--world", WORLD, "--critic", "slow", "--method", "trajopt", "--json"]
+    argv += ["--planner", "pb", "--execute", "--out", str(tmp_path)]
+    child = slots.procs.start("solve-execute", [*argv, *slots.common])
+    slots.procs.wait_for("solve-execute", "candidate 1:", 60.0)
+    assert slots.procs.stop_one("world") == 0
+    slots.slow.release(1)
+    assert child.wait(120.0) == 2
+    out = slots.procs.log("solve-execute")
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["accepted"] and "not executed: " in out and summary["execute_error"]
+    assert json.loads(Path(summary["record"]).read_text())["result"]["accepted"]
+    assert Path(summary["picture"]).stat().st_size > 10_000

@@ -157,6 +157,8 @@ def test_a_killed_then_stopped_planner_resumes_the_session_to_the_same_end(
     log = procs.log(durable.planner)
     assert f"session {sid}: resuming at iteration 3 (2 critiques to replay)" in log
 
+    planned = [procs.log(n).count("planned the G_exp") for n in ("planner", "planner-after-kill")]
+    assert planned == [1, 0], "G_exp is planned once, by the first session, then read from disk"
     assert client.wait(60.0) == 0, "blind solve rode out both restarts"
     out = procs.log("solve")
     assert f"planner {PLANNER} answers again: session {sid} is running" in out

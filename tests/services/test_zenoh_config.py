@@ -4,17 +4,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
 from clients.cli_args import add_zenoh_args, cfg_from_args
+from clients.processes import free_port
+from services import zenoh_config
 from services.access import Identity, client_config, router_config
 from services.zenoh_config import (
     ANY_LOOPBACK,
     DEFAULT_ENDPOINT,
     Keys,
     RemoteError,
+    StopRequested,
     ZenohCfg,
     alive,
     build_config,
@@ -62,8 +68,29 @@ def test_bad_ids_and_prefixes_are_refused() -> None:
 
 def test_alive_reports_missing_processes() -> None:
     cfg = ZenohCfg(listen=(), connect=(), prefix="lonely")
-    with open_session(cfg) as session, pytest.raises(RemoteError, match="no lonely/alive/planner"):
+    with open_session(cfg) as session, pytest.raises(RemoteError, match="reaches no peer"):
         alive(session, Keys("lonely"), "planner", "*", timeout=0.1)
+
+
+def test_waits_are_ended_by_their_stop_event() -> None:
+    stop = threading.Event()
+    threading.Timer(0.3, stop.set).start()
+    cfg = ZenohCfg(listen=(), connect=(), prefix="lonely")
+    with open_session(cfg) as session, pytest.raises(StopRequested):
+        alive(session, Keys("lonely"), "planner", "*", timeout=60.0, stop=stop)
+
+
+def test_a_process_that_reaches_nobody_says_what_it_waits_for(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setattr(zenoh_config, "RENDEZVOUS_GRACE", 0.2)
+    nobody = f"tcp/127.0.0.1:{free_port()}"
+    with caplog.at_level(logging.WARNING), open_session(ZenohCfg(listen=(), connect=(nobody,))):
+        deadline = time.monotonic() + 10.0
+        while "reaching no peer or router" not in caplog.text:
+            assert time.monotonic() < deadline, caplog.text
+            time.sleep(0.05)
+    assert f"waiting for a process listening on {nobody} (the world or a router" in caplog.text
 
 
 SECURE = DEPLOY.parent / "secure"
