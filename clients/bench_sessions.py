@@ -236,14 +236,19 @@ def _run(
             services.start("planner0-restarted", [*_planner_argv(0, slots, state), *client])
     memory.stop()
     wall = time.monotonic() - started
-    latencies, first = [], []
+    latencies, across, first = [], [], []
+    killed = math.inf if restarted_at is None else started + restarted_at
     for r in runs:
         events = r.events or []
         candidates = {i: t for t, kind, i in events if kind == "candidate"}
         critiques = {i: t for t, kind, i in events if kind == "critique"}
         if 1 in candidates:
             first.append(candidates[1] - r.requested)
-        latencies += [candidates[i + 1] - t for i, t in critiques.items() if i + 1 in candidates]
+        for i, t in critiques.items():
+            if i + 1 in candidates:  # a wait across the restart includes the session's replay
+                (across if t < killed <= candidates[i + 1] else latencies).append(
+                    candidates[i + 1] - t
+                )
     lost = [r for r in runs if r.error or r.end in SERVICE_ENDS]
     workers = list(memory.workers.values())
     return {
@@ -256,6 +261,7 @@ def _run(
         "by_planner": dict(Counter(r.planner for r in runs)),
         "restarted_at_s": restarted_at,
         "critique_to_candidate_s": _figures(latencies),
+        "across_restart_s": _figures(across),
         "first_candidate_s": _figures(first),
         "worker_rss_mb": {
             "workers": len(workers),
@@ -270,17 +276,19 @@ def _run(
 def format_row(r: dict[str, Any]) -> str:
     """One line of the report."""
     lat, first, rss = r["critique_to_candidate_s"], r["first_candidate_s"], r["worker_rss_mb"]
+    over = r["across_restart_s"]
     return (
         f"{r['planners']:>8} {r['sessions']:>8} {'yes' if r['restart'] else 'no':>7} "
         f"{r['completed']:>4} {r['lost']:>4}  {lat.get('p50', 0):6.2f} {lat.get('p90', 0):6.2f} "
-        f"{lat.get('max', 0):6.1f} {lat['samples']:>4}  {first.get('p50', 0):7.1f}  "
+        f"{lat.get('max', 0):6.1f} {lat['samples']:>4}  {over.get('p50', 0):6.1f} "
+        f"{over.get('max', 0):6.1f} {over['samples']:>3}  {first.get('p50', 0):7.1f}  "
         f"{rss['median']:6.0f} {rss['max']:6.0f}  {r['planner_rss_mb']:7.0f}  {r['wall_s']:6.0f}"
     )
 
 
 HEADER = (
-    "planners sessions restart done lost  crit->cand s: p50    p90    max    n  first s  "
-    "worker MB: med   max  planner MB  wall s"
+    "planners sessions restart done lost  crit->cand s: p50    p90    max    n  "
+    "across restart: p50 max n  first s  worker MB: med   max  planner MB  wall s"
 )
 
 

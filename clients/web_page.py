@@ -335,11 +335,12 @@ class CriticPage:
         for row, good in zip(rows, self.labels, strict=True):
             swatch = "#{:02x}{:02x}{:02x}".format(*rgb(segment_colour(row.index - 1)))
             clear = f"{row.clearance:.3f}" if np.isfinite(row.clearance) else "none"
+            unknown = f"{row.unknown:.0%}" if np.isfinite(row.unknown) else "no map"
             label = "good" if good else "<b style='color:#d00'>bad</b>"
             cells.append(
                 f"<tr><td><span style='color:{swatch}'>&#9632;</span> {row.index}</td>"
                 f"<td>{row.steps[0]}-{row.steps[1]}</td><td>{clear}</td>"
-                f"<td>{row.unknown:.0%}</td><td>{label}</td></tr>"
+                f"<td>{unknown}</td><td>{label}</td></tr>"
             )
         self.table.content = (
             "<table style='width:100%;font-size:0.85em'><tr><th>seg</th><th>steps</th>"

@@ -33,7 +33,7 @@ from tests.services.scripted_critic import ScriptedCritic
 if TYPE_CHECKING:
     import zenoh
 
-    from tests.services.conftest import Processes
+    from tests.system import Processes
 
 WORLD = "box0"
 #: seconds a critic may be absent on these planners

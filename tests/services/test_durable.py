@@ -26,7 +26,7 @@ from tests.services.scripted_critic import ScriptedCritic
 if TYPE_CHECKING:
     import zenoh
 
-    from tests.services.conftest import Processes
+    from tests.system import Processes
 
 WORLD, CRITIC, PLANNER = "box0", "script", "pd"
 #: PBLIND (a graph method: G_exp is built by the first session and shared) on the nominal Box;
