@@ -6,6 +6,11 @@ distance transform finds, for every voxel centre, the nearest voxel of the other
 occupied; inside: free); a query point takes the closest of the boxes found for the 8 voxel
 centres around it, which is exact except where the nearest boxes of all 8 centres miss the
 point's own nearest box (measured against coal in the benchmark notes).
+
+That exact query costs ~1.5 us a point. A packed float32 table of the value and gradient at every
+voxel centre answers in ~0.05 us: the nearest centre's value plus its gradient times the offset
+(first order; exact along a face, within twice the offset of the exact value elsewhere, since the
+field is 1-Lipschitz). Callers ask for the exact value only where it decides something (`refine`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,11 @@ from blind_engine.map.occupancy import OCCUPIED, OccupancyGrid
 
 #: value of the field when the map holds no occupied voxel, metres (farther than any query cares)
 FAR: float = 100.0
+
+#: half a voxel's diagonal, in voxels (sqrt(3) / 2, rounded up): the farthest a point is from its
+#: nearest voxel centre, so (the field being 1-Lipschitz) how far below that centre's value the
+#: point's value may lie
+HALF_DIAGONAL: float = 0.87
 
 
 @dataclass(frozen=True)
@@ -51,20 +61,28 @@ class DistanceField:
         self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
         #: centre of the nearest voxel of the other kind, per voxel (flat); None if one kind only
         self._nearest = None
+        #: value and gradient at every voxel centre, float32 (voxels, 4); None if one kind only
+        self._table = None
         if nearest is not None:
             self._nearest = self.first_centre + nearest.reshape(3, -1).T * res
+            centres = self.first_centre + np.indices(self.shape).reshape(3, -1).T * res
+            self._table = _centre_table(centres, self._values_flat, self._nearest, res)
         #: lower bound of the distance at the border of the padded grid, metres
         if self._nearest is None:  # one kind only: FAR everywhere (or -FAR)
             self.padding = float(self.values.flat[0])
         else:
             self.padding = max(pad - 1, 0) * res
 
-    def query(self, points: np.ndarray, near: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    def query(
+        self, points: np.ndarray, near: float = np.inf, refine: float | np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and its gradient (..., 3) at points (..., 3).
 
         Points that are surely farther than `near` (by the value of their nearest voxel centre,
         less half a voxel diagonal) and points outside the padded grid get a lower bound of
-        their distance instead, with a zero gradient or the direction away from the grid.
+        their distance instead, with a zero gradient or the direction away from the grid. Of
+        the others, those surely farther than `refine` (a number or one per point; default
+        `near`) read the table (`table_query`); the rest get the exact value.
         """
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
@@ -73,20 +91,43 @@ class DistanceField:
         gap = p - clamped
         outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
         value = self.padding + outside
-        grad = np.zeros_like(p)
-        away = outside > 0
-        grad[away] = gap[away] / outside[away, None]
-        inner = np.flatnonzero(~away) if self._nearest is not None else np.zeros(0, dtype=int)
-        n = np.array(self.shape)
-        if np.isfinite(near) and len(inner):
-            u = np.rint((p[inner] - self.first_centre) / self.resolution).astype(np.int64)
-            u = np.minimum(np.maximum(u, 0), n - 1)
-            bound = self.values[u[:, 0], u[:, 1], u[:, 2]] - 0.87 * self.resolution
-            value[inner] = bound
-            inner = inner[bound < near]
-        if len(inner):
-            value[inner], grad[inner] = self._exact(p[inner])
+        grad = gap / np.maximum(outside, 1e-300)[:, None]
+        if self._table is None:
+            return value.reshape(lead), grad.reshape((*lead, 3))
+        inside = outside == 0
+        flat, offset = self._nearest_centre(clamped)
+        bound = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
+        cheap = inside & (bound >= near)
+        exact = inside & ~cheap
+        if refine is None:
+            value = np.where(cheap, bound, value)
+            grad[cheap] = 0.0
+        else:
+            refine = np.broadcast_to(np.asarray(refine, dtype=float), lead).reshape(-1)
+            row = self._table[flat]
+            slope = row[:, 1:].astype(float)
+            table = inside & ~cheap & (bound >= refine)
+            estimate = row[:, 0] + np.einsum("ka,ka->k", slope, offset)
+            value = np.where(cheap, bound, np.where(table, estimate, value))
+            grad = np.where(inside[:, None], np.where(cheap[:, None], 0.0, slope), grad)
+            exact &= ~table
+        exact = np.flatnonzero(exact)
+        if len(exact):
+            value[exact], grad[exact] = self._exact(p[exact])
         return value.reshape(lead), grad.reshape((*lead, 3))
+
+    def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):
+        within `2 * HALF_DIAGONAL * resolution` of the exact value (and exact along a voxel face);
+        outside the padded grid a lower bound, as `query`."""
+        return self.query(points, refine=-np.inf)
+
+    def _nearest_centre(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat index (k,) of the voxel centre nearest to each point (k, 3) of the padded grid,
+        and the point's offset from it (k, 3)."""
+        u = np.rint((p - self.first_centre) / self.resolution)
+        np.clip(u, 0, np.array(self.shape) - 1, out=u)
+        return u.astype(np.int64) @ self._strides, p - self.first_centre - u * self.resolution
 
     def _exact(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance and gradient at points (k, 3) inside the padded grid.
@@ -126,6 +167,21 @@ class DistanceField:
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) at points (..., 3)."""
         return self.query(points)[0]
+
+
+def _centre_table(
+    centres: np.ndarray, values: np.ndarray, nearest: np.ndarray, res: float
+) -> np.ndarray:
+    """Value and gradient (voxels, 4) float32 at voxel centres (voxels, 3) of signed distances
+    `values` to the nearest voxel boxes of the other kind, centred at `nearest` (voxels, 3)."""
+    h = 0.5 * res
+    gap = centres - np.minimum(np.maximum(centres, nearest - h), nearest + h)
+    # a centre is at least half a voxel from any box of the other kind, so gap is never zero
+    direction = gap / np.sqrt(np.einsum("ka,ka->k", gap, gap))[:, None]
+    table = np.empty((len(values), 4), dtype=np.float32)
+    table[:, 0] = values
+    table[:, 1:] = np.where(values[:, None] < 0, -direction, direction)
+    return table
 
 
 def _signed_distance(occupied: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray | None]:

@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pytest
 
-from blind_engine.map.distance_field import FAR, DistanceField
+from blind_engine.map.distance_field import FAR, HALF_DIAGONAL, DistanceField
 from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 RES = 0.025
@@ -103,3 +103,42 @@ def test_unknown_space_is_free_and_far_points_are_lower_bounds() -> None:
     assert np.all(bound <= exact + 1e-9)
     close = (exact > 0) & (exact < 0.05)
     assert np.abs(bound[close] - exact[close]).max() < 1e-9
+
+
+def test_table_is_within_its_stated_error_of_the_exact_field() -> None:
+    """The float32 table's first-order reading is within twice half a voxel diagonal of the exact
+    value (the field is 1-Lipschitz), typically far closer (exact along voxel faces), and its
+    gradient is a unit vector, mostly the exact one (the speckles make many corners)."""
+    rng = np.random.default_rng(6)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    points = grid.origin + rng.uniform(0, 40 * RES, (4000, 3))
+    exact, exact_grad = field.query(points)
+    value, grad = field.table_query(points)
+    near = (exact > -RES) & (exact < 0.1)
+    assert near.sum() > 1000
+    error = np.abs(value[near] - exact[near])
+    assert error.max() <= 2 * HALF_DIAGONAL * RES + 1e-6
+    assert np.median(error) < 0.01 * RES and np.percentile(error, 90) < 0.1 * RES
+    np.testing.assert_allclose(np.linalg.norm(grad[near], axis=1), 1.0, atol=1e-6)
+    agree = np.einsum("ka,ka->k", grad[near], exact_grad[near]) > 0.99
+    assert np.mean(agree) > 0.7
+
+
+def test_refinement_is_exact_below_its_threshold_and_tabled_above() -> None:
+    rng = np.random.default_rng(7)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    points = grid.origin + rng.uniform(0, 40 * RES, (4000, 3))
+    exact, exact_grad = field.query(points)
+    table, _ = field.table_query(points)
+    refine = rng.uniform(0.0, 0.06, len(points))
+    value, grad = field.query(points, refine=refine)
+    below = exact < refine
+    assert below.sum() > 200 and (~below).sum() > 2000
+    np.testing.assert_array_equal(value[below], exact[below])
+    np.testing.assert_array_equal(grad[below], exact_grad[below])
+    # the rest is read from the table unless the table's lower bound cannot rule it out
+    tabled = value == table
+    assert np.all(tabled | (value == exact))
+    assert np.mean(tabled[~below]) > 0.5
