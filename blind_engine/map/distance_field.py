@@ -116,6 +116,12 @@ class DistanceField:
             value[exact], grad[exact] = self._exact(p[exact])
         return value.reshape(lead), grad.reshape((*lead, 3))
 
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """A lower bound (...,) of the signed distance at points (..., 3), within twice half a
+        voxel diagonal of it: the nearest voxel centre's value less half the diagonal (outside
+        the padded grid, as `query`)."""
+        return self.query(points, near=-np.inf)[0]
+
     def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):
         within `2 * HALF_DIAGONAL * resolution` of the exact value (and exact along a voxel face);

@@ -45,6 +45,9 @@ class SelfContacts:
     key: np.ndarray
     #: signed distance, metres (K,)
     value: np.ndarray
+    #: largest displacement of one point relative to the other between the contact's
+    #: configuration and its neighbours in the batch, metres (K,); zero unless swept
+    motion: np.ndarray
     #: unit normal pointing from the second point towards the first (K, 3)
     normal: np.ndarray
     #: the two points (K, 3) and the joints that move each (K, dof)
@@ -80,30 +83,58 @@ class SelfCollision:
             spheres = np.flatnonzero(np.isin(s.link, arms))  # grouped by link, in link order
             self._fields.append((joint, _body_field(kinematics, joint, links), spheres, arms))
         self.n_keys = len(self._pairs) + sum(len(f[2]) for f in self._fields)
+        first = len(self._link_pairs)
+        groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
+        for _, _, spheres, arms in self._fields:
+            groups.append(first + np.searchsorted(arms, s.link[spheres]))
+            first += len(arms)
+        #: which link pair (or arm link and body field) each contact key belongs to, (n_keys,)
+        self.key_group = np.concatenate(groups).astype(np.int64)
 
-    def contacts(self, batch: KinematicsBatch, near: float) -> SelfContacts:
-        """Contacts closer than `near` (a superset) at every configuration of a batch."""
+    def contacts(
+        self,
+        batch: KinematicsBatch,
+        near: float,
+        sweep: float = 0.0,
+        refine: float | None = None,
+    ) -> SelfContacts:
+        """Contacts at every configuration of a batch whose distance less `sweep` times their
+        `motion` is below `near` (a superset). Distances to the body fields below `refine` (plus
+        the same sweep allowance) are exact, the rest read from the fields' tables (default: all
+        exact)."""
         kin, s = self.kinematics, self.kinematics.spheres
-        la, lb = s.link_pairs[self._link_pairs, 0], s.link_pairs[self._link_pairs, 1]
-        gap = np.linalg.norm(batch.link_centres[:, la] - batch.link_centres[:, lb], axis=2)
-        gap -= s.link_radius[la] + s.link_radius[lb]
-        m, lp = np.nonzero(gap < near)
-        counts = self._offsets[lp + 1] - self._offsets[lp]
-        first = np.repeat(self._offsets[lp] - (np.cumsum(counts) - counts), counts)
-        pair = first + np.arange(counts.sum())
-        m = np.repeat(m, counts)
-        i, j = self._pairs[pair, 0], self._pairs[pair, 1]
-        diff = batch.centres[m, i] - batch.centres[m, j]
-        dist = np.linalg.norm(diff, axis=1)
+        # the farthest any contact's two points can move relative to each other between
+        # neighbouring configurations: each of them moves at most as far as the farthest sphere
+        reach = 0.0
+        if sweep and len(batch.centres) > 1:
+            step = np.linalg.norm(np.diff(batch.centres, axis=0), axis=2)
+            reach = sweep * 2.0 * float(step.max())
+        # every sphere pair at once: culling by the links' bounding spheres first (0.1-0.5 m
+        # across) costs more than it saves at a trajectory's waypoints
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        diff = batch.centres[:, i] - batch.centres[:, j]
+        dist = np.sqrt(np.einsum("mpa,mpa->mp", diff, diff))
+        m, pair = np.nonzero(dist - s.radius[i] - s.radius[j] < near + reach)
+        i, j, diff, dist = i[pair], j[pair], diff[m, pair], dist[m, pair]
         value = dist - s.radius[i] - s.radius[j]
-        close = value < near
-        m, pair, i, j, value = m[close], pair[close], i[close], j[close], value[close]
-        normal = diff[close] / np.maximum(dist[close], 1e-12)[:, None]
+        motion = np.zeros(len(m))
+        if reach:
+            back, ahead = _neighbours(m, len(batch.centres))
+            motion = _displacement(
+                diff,
+                batch.centres[back, i] - batch.centres[back, j],
+                batch.centres[ahead, i] - batch.centres[ahead, j],
+            )
+            close = value - sweep * motion < near
+            m, pair, i, j, value = m[close], pair[close], i[close], j[close], value[close]
+            diff, dist, motion = diff[close], dist[close], motion[close]
+        normal = diff / np.maximum(dist, 1e-12)[:, None]
         parts = [
             (
                 m,
                 pair,
                 value,
+                motion,
                 normal,
                 batch.centres[m, i],
                 kin.support[i],
@@ -116,18 +147,30 @@ class SelfCollision:
             rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
             # links whose bounding sphere is far from the body are skipped whole
             hub = np.einsum("mba,mlb->mla", rot, batch.link_centres[:, arms] - pos[:, None])
-            gap = field.query(hub, near + s.link_radius[arms].max())[0] - s.link_radius[arms]
-            lm, la = np.nonzero(gap < near)
+            gap = field.lower_bound(hub)
+            lm, la = np.nonzero(gap - s.link_radius[arms] < near + reach)
             first = np.searchsorted(s.link[spheres], arms[la])
             counts = np.bincount(s.link[spheres], minlength=len(s.links))[arms[la]]
             mm = np.repeat(lm, counts)
             kk = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
+            sphere = spheres[kk]
+            here = _local(batch, joint, mm, sphere)
+            motion = np.zeros(len(mm))
+            if reach:
+                back, ahead = _neighbours(mm, len(batch.centres))
+                motion = _displacement(
+                    here, _local(batch, joint, back, sphere), _local(batch, joint, ahead, sphere)
+                )
+            allowance = s.radius[sphere] + sweep * motion
+            value, grad = field.query(
+                here,
+                near + allowance.max(initial=0.0),
+                None if refine is None else refine + allowance,
+            )
+            value = value - s.radius[sphere]
+            close = value - sweep * motion < near
+            mm, kk, value, motion = mm[close], kk[close], value[close], motion[close]
             world = batch.centres[mm, spheres[kk]]
-            local = np.einsum("kba,kb->ka", rot[mm], world - pos[mm])
-            value, grad = field.query(local, near + s.radius[spheres].max())
-            value = value - s.radius[spheres[kk]]
-            close = value < near
-            mm, kk, value, world = mm[close], kk[close], value[close], world[close]
             normal = np.einsum("kab,kb->ka", rot[mm], grad[close])
             n = len(mm)
             parts.append(
@@ -135,6 +178,7 @@ class SelfCollision:
                     mm,
                     offset + kk,
                     value,
+                    motion,
                     normal,
                     world,
                     kin.support[spheres[kk]],
@@ -151,6 +195,22 @@ class SelfCollision:
         c, n = contacts, contacts.normal
         rows = self.kinematics.point_rows(batch, c.config, c.point_a, c.support_a, n)
         return rows - self.kinematics.point_rows(batch, c.config, c.point_b, c.support_b, n)
+
+
+def _neighbours(m: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The configurations before and after configurations m (K,) of `count` (the ends repeat)."""
+    return np.maximum(m - 1, 0), np.minimum(m + 1, count - 1)
+
+
+def _displacement(here: np.ndarray, back: np.ndarray, ahead: np.ndarray) -> np.ndarray:
+    """Largest displacement (K,) of positions (K, 3) from the neighbouring configurations'."""
+    return np.maximum(np.linalg.norm(here - back, axis=1), np.linalg.norm(ahead - here, axis=1))
+
+
+def _local(batch: KinematicsBatch, joint: int, m: np.ndarray, sphere: np.ndarray) -> np.ndarray:
+    """Centres (K, 3) of spheres at configurations m (K,) in the frame of a joint."""
+    rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
+    return np.einsum("kba,kb->ka", rot, batch.centres[m, sphere] - pos)
 
 
 def _reachable_pairs(

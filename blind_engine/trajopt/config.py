@@ -29,8 +29,13 @@ class TrajOptCfg:
     self_tolerance: float = 0.005
     #: pairs closer than the required distance plus this margin are linearised, metres
     margin: float = 0.05
-    #: at most this many of them per link and configuration (the closest), for smaller QPs
-    rows_per_link: int = 3
+    #: QP rows per segment (its closest moving links, one row each) and per waypoint (its
+    #: closest self-contact link pairs, one row each): the QP's fixed pattern
+    map_rows: int = 6
+    self_rows: int = 4
+    #: distances within this of their requirement (by the fields' lower bounds) are computed
+    #: exactly, the others read from the fields' float32 tables, metres
+    exact_band: float = 0.01
     #: interpolated configurations checked between consecutive waypoints: at least substeps,
     #: more where a sphere moves more than sweep_step (m) between them, at most max_substeps
     substeps: int = 2
@@ -71,6 +76,11 @@ class TrajOptCfg:
             raise ValueError(
                 f"need n_steps >= 2, 0 <= substeps <= max_substeps; got {self.n_steps}, "
                 f"{self.substeps}, {self.max_substeps}"
+            )
+        if self.map_rows < 1 or self.self_rows < 1 or self.exact_band < 0:
+            raise ValueError(
+                f"need map_rows >= 1, self_rows >= 1 and exact_band >= 0, got "
+                f"{self.map_rows}, {self.self_rows}, {self.exact_band}"
             )
         if self.sweep_step <= 0 or self.endpoint_relax_steps <= 0 or self.endpoint_hold_steps < 0:
             raise ValueError(

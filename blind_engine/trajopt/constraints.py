@@ -5,9 +5,18 @@ configurations between waypoints, with a margin of half its motion to the neighb
 (swept spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves
 far get more interpolated configurations, so that the margin stays small however long the step
 (a margin fixed while linearising would otherwise demand clearance a long step cannot have,
-measured on Stove: 0.094 m in a 0.044 m slot); links that may collide keep
-`self_distance` at every waypoint. All configurations are handled at once: one batched
-kinematics call, one distance-field query, one self-collision query per evaluation.
+measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` at
+every waypoint with the same kind of margin: half the motion of one contact point relative to
+the other to the neighbouring waypoints. All configurations are handled at once: one batched
+kinematics call, one distance-field query, one self-collision query per evaluation; distances
+come from the fields' tables except within `exact_band` of their requirement.
+
+The linearised rows have a fixed pattern, so that one QP serves a whole solve: per segment the
+`map_rows` closest of its moving links (one row each: its closest sphere), per waypoint the
+`self_rows` closest link pairs, and the step bounds as hard rows. The l1 penalty takes the
+largest map violation of each segment and the largest self violation of each waypoint (one slack
+each: more slacks make PIQP's stages larger, fewer rows make it faster, measured in the
+benchmark notes).
 """
 
 from __future__ import annotations
@@ -31,7 +40,9 @@ from blind_engine.trajopt.result import Stopwatch
 class Evaluation:
     """Kinematics and constraint values at one trajectory."""
 
+    #: kinematics at the checked configurations (M) and at the waypoints (T+1)
     batch: KinematicsBatch
+    waypoints: KinematicsBatch
     #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m], (M,)
     seg: np.ndarray
     alpha: np.ndarray
@@ -40,7 +51,7 @@ class Evaluation:
     env_grad: np.ndarray
     #: distance each moving sphere must keep at each configuration, (M, S')
     env_req: np.ndarray
-    #: self-collision contacts at the waypoints, and their required distances
+    #: self-collision contacts at the waypoints (config = waypoint), and their required distances
     contacts: SelfContacts
     self_req: np.ndarray
     #: violation sums (collision m, steps rad) and the largest violation
@@ -70,6 +81,7 @@ class TrajectoryConstraints:
         self._moving_links, self._moving_link_of = np.unique(
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
+        self._pair_groups = int(self.self_collision.key_group.max(initial=0)) + 1
 
     def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Segment and interpolation weight (M,) of the checked configurations, in order along the
@@ -90,22 +102,31 @@ class TrajectoryConstraints:
         a = alpha[:, None]
         return (1 - a) * traj[seg] + a * traj[seg + 1]
 
-    def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
+    def _env(
+        self, batch: KinematicsBatch, near: float, refine: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M, S') of the moving spheres to the map, and its gradient.
 
         Values at least `near` may be lower bounds: links whose bounding sphere is that far from
-        the map are not looked at sphere by sphere (their gradient is left zero).
+        the map (by the field's lower bound) are not looked at sphere by sphere (their gradient
+        is left zero). Sphere distances below `refine` (M, S') are exact, the others may be read
+        from the field's table (default: all exact).
         """
         s = self.kinematics.spheres
         links, radius = self._moving_links, s.link_radius[self._moving_links]
-        hub = self.field.query(batch.link_centres[:, links], near + radius.max())[0] - radius
+        hub = self.field.lower_bound(batch.link_centres[:, links]) - radius
         value = hub[:, self._moving_link_of]
         grad = np.zeros((*value.shape, 3))
         m, k = np.nonzero(value < near)
         if len(m):
             sphere = self._moving[k]
-            v, g = self.field.query(batch.centres[m, sphere], near + s.radius[sphere].max())
-            value[m, k], grad[m, k] = v - s.radius[sphere], g
+            r = s.radius[sphere]
+            v, g = self.field.query(
+                batch.centres[m, sphere],
+                near + r.max(),
+                None if refine is None else refine[m, k] + r,
+            )
+            value[m, k], grad[m, k] = v - r, g
         return value, grad
 
     def prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
@@ -124,18 +145,20 @@ class TrajectoryConstraints:
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
-    def _relaxed(self, wanted: float, end: np.ndarray, from_start: np.ndarray) -> np.ndarray:
-        """A required distance `wanted`, capped near the start and the goal by their own
-        distances `end` (2, ...) held for `endpoint_hold_steps`, then rising to `wanted` over
+    def _relaxed(
+        self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray
+    ) -> np.ndarray:
+        """Required distances capped near the start and the goal by their own distances `end`
+        (2, ...), held for `endpoint_hold_steps` and then rising by `wanted` over
         `endpoint_relax_steps`: what an endpoint already closer than `wanted` must reach along
         the motion. The hold lets the first and last step slide along a surface (Stove: a torso
         sphere 2 cm from the kitchen, which only moves up and down, could not rise).
-        `from_start` (steps) broadcasts against end[0]."""
+        `from_start` (steps) broadcasts against end[0] and `required`."""
         c = self.cfg
         rate = wanted / c.endpoint_relax_steps
         away = np.maximum(from_start - c.endpoint_hold_steps, 0.0)
         back = np.maximum(c.n_steps - from_start - c.endpoint_hold_steps, 0.0)
-        return np.minimum(np.minimum(wanted, end[0] + rate * away), end[1] + rate * back)
+        return np.minimum(np.minimum(required, end[0] + rate * away), end[1] + rate * back)
 
     def _env_required(self, batch: KinematicsBatch, from_start: np.ndarray) -> np.ndarray:
         """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half
@@ -149,14 +172,20 @@ class TrajectoryConstraints:
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
         swept = c.safe_distance + 0.5 * moved
-        return np.minimum(swept, self._relaxed(c.safe_distance, self._end_env, from_start[:, None]))
+        return self._relaxed(swept, c.safe_distance, self._end_env, from_start[:, None])
 
-    def _self_required(self, key: np.ndarray, from_start: np.ndarray) -> np.ndarray:
-        """Required distance of self contacts (K,) at `from_start` steps along the motion:
-        self_distance, relaxed like the map's near an endpoint where the pair is closer (the
-        spheres overlap conservatively at some rest poses; the Stove start has an upper arm 3 mm
-        from the torso, which a flat allowance of self_distance let the motion cut into)."""
-        return self._relaxed(self.cfg.self_distance, self._self_end[:, key], from_start)
+    def _self_required(self, contacts: SelfContacts) -> np.ndarray:
+        """Required distance of self contacts (K,) at waypoints: self_distance grown by half the
+        contact's relative motion to the neighbouring waypoints (a finger swept 2.5 cm through
+        the base between two waypoints that each kept self_distance, Stove), relaxed like the
+        map's near an endpoint where the pair is closer (the spheres overlap conservatively at
+        some rest poses; the Stove start has an upper arm 3 mm from the torso, which a flat
+        allowance of self_distance let the motion cut into)."""
+        c = self.cfg
+        at_end = (contacts.config == 0) | (contacts.config == c.n_steps)
+        swept = c.self_distance + np.where(at_end, 0.0, 0.5 * contacts.motion)
+        end = self._self_end[:, contacts.key]
+        return self._relaxed(swept, c.self_distance, end, contacts.config.astype(float))
 
     def evaluate(self, traj: np.ndarray, watch: Stopwatch | None = None) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof); the time it
@@ -174,26 +203,21 @@ class TrajectoryConstraints:
         for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
             whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
-        from_start = seg + alpha
-        env_req = self._env_required(batch, from_start)
-        env, grad = self._env(batch, float(env_req.max()) + c.margin)
-        # self contacts at every checked configuration, as the map's: a finger swept 2.5 cm
-        # through the base between two waypoints that each kept self_distance (Stove)
-        contacts = self.self_collision.contacts(batch, c.self_distance + c.margin)
-        self_req = self._self_required(contacts.key, from_start[contacts.config])
+        env_req = self._env_required(batch, seg + alpha)
+        env, grad = self._env(batch, float(env_req.max()) + c.margin, env_req + c.exact_band)
+        contacts = self.self_collision.contacts(
+            waypoints, c.self_distance + c.margin, 0.5, c.self_distance + c.exact_band
+        )
+        self_req = self._self_required(contacts)
         t2 = time.perf_counter()
         watch.fk += t1 - t0
         watch.distance += t2 - t1
-        # l1 over (segment, link) groups of the largest violation in each: one slack per group
-        groups = len(self._moving_links) + 1
-        per_group = np.zeros((c.n_steps, groups))
-        np.maximum.at(
-            per_group,
-            (seg[:, None], self._moving_link_of[None, :]),
-            np.maximum(env_req - env, 0.0),
-        )
+        # l1 over segments of the largest map violation in each, and over waypoints of the
+        # largest self violation (the goal's counts with the last segment's)
+        per_group = np.zeros((c.n_steps, 2))
+        np.maximum.at(per_group[:, 0], seg, np.maximum(env_req - env, 0.0).max(axis=1))
         slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_group, (seg[contacts.config], groups - 1), slf)
+        np.maximum.at(per_group[:, 1], np.minimum(contacts.config, c.n_steps - 1), slf)
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
         # self contacts count as held within self_tolerance: the spheres are conservative by
         # 1-4 cm, and the body fields' gradients jump at voxel faces
@@ -201,6 +225,7 @@ class TrajectoryConstraints:
         worst = max(per_group[:, :-1].max(), step.max(), slf.max(initial=0.0) - allowance)
         return Evaluation(
             batch,
+            waypoints,
             seg,
             alpha,
             env,
@@ -216,108 +241,118 @@ class TrajectoryConstraints:
     def rows(
         self, traj: np.ndarray, ev: Evaluation, mu: float, watch: Stopwatch
     ) -> list[PenaltyRows]:
-        """Collision, self-collision and step rows linearised at a trajectory."""
-        kin = self.kinematics
-        configs = self.configs(traj, ev.seg, ev.alpha)
+        """Map, self-collision and step rows linearised at a trajectory, in the fixed pattern."""
         t0 = time.perf_counter()
-        inner = np.zeros(len(configs), dtype=bool)
+        env_rows = self._env_rows(traj, ev, mu)
+        self_rows = self._self_rows(traj, ev, mu)
+        watch.fk += time.perf_counter() - t0
+        return [env_rows, self_rows, self._step_rows()]
+
+    def _env_rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> PenaltyRows:
+        """value + grad . (q(m) - q0(m)) + s_t >= required for the (configuration, sphere) pair
+        of least slack of each moving link within the margin, for the `map_rows` links of least
+        slack of each segment t."""
+        c, kin = self.cfg, self.kinematics
+        per = c.map_rows
+        slack = ev.env - ev.env_req
+        inner = np.zeros(len(ev.seg), dtype=bool)
         inner[1:-1] = True
-        m, k = self._closest_rows(ev, inner)
+        m, k = np.nonzero((slack < c.margin) & inner[:, None])
+        link = ev.seg[m] * len(self._moving_links) + self._moving_link_of[k]
+        keep = _least_slack(slack[m, k], link, 1)
+        m, k = m[keep], k[keep]
+        keep = _least_slack(slack[m, k], ev.seg[m], per)
+        m, k = m[keep], k[keep]
         normal = ev.env_grad[m, k]
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
-        keep = self._closest_self_rows(ev, inner)
-        sc = SelfContacts(*(a[keep] for a in _fields(ev.contacts)))
-        self_rows = self.self_collision.rows(ev.batch, sc)
-        watch.fk += time.perf_counter() - t0
-        groups = len(self._moving_links) + 1
-        rows = self._distance_rows(
-            np.concatenate([m, sc.config]),
-            np.concatenate([self._moving_link_of[k], np.full(len(sc.config), groups - 1)]),
-            groups,
-            np.concatenate([env_rows, self_rows]),
-            np.concatenate([ev.env[m, k], sc.value]),
-            np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
-            configs,
-            ev,
-            mu,
-        )
-        return [rows, self._step_rows(mu)]
-
-    def _closest_rows(self, ev: Evaluation, inner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(configuration, moving sphere) pairs to linearise: within the margin of their required
-        distance, and among the `rows_per_link` with the least slack of their link there."""
-        slack = ev.env - ev.env_req
-        m, k = np.nonzero((slack < self.cfg.margin) & inner[:, None])
-        keep = _least_slack(slack[m, k], (m, self._moving_link_of[k]), self.cfg.rows_per_link)
-        return m[keep], k[keep]
-
-    def _closest_self_rows(self, ev: Evaluation, inner: np.ndarray) -> np.ndarray:
-        """Indices of the self contacts to linearise: within the margin of their required
-        distance, and per segment and link pair the one with the least slack (all checked
-        configurations' rows made the Box QPs ~60% slower; a segment's pair shares one slack)."""
-        sc = ev.contacts
-        slack = sc.value - ev.self_req
-        (index,) = np.nonzero(inner[sc.config] & (slack < self.cfg.margin))
-        return index[_least_slack(slack[index], (ev.seg[sc.config[index]], sc.key[index]), 1)]
-
-    def _distance_rows(
-        self,
-        m: np.ndarray,
-        group: np.ndarray,
-        groups: int,
-        grad: np.ndarray,
-        value: np.ndarray,
-        required: np.ndarray,
-        configs: np.ndarray,
-        ev: Evaluation,
-        mu: float,
-    ) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s >= required, one row per contact; the rows of one
-        segment and link (self contacts: one segment) share a slack, which keeps PIQP's
-        multistage blocks small (one slack per row is ~3x slower)."""
-        seg, alpha = ev.seg[m], ev.alpha[m][:, None]
-        coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
-        n = len(m)
-        # aim half the tolerance inside, so that linearisation error does not leave a result
-        # violating by a hair (the body fields' gradients jump at voxel faces)
-        target = required + 0.5 * self.cfg.constraint_tol
-        lower = target - value + np.einsum("kd,kd->k", grad, configs[m])
+        grad = kin.normal_rows(ev.batch, m, self._moving[k], normal)
+        segment = ev.seg[m]
+        row = segment * per + _rank(segment)
+        n, dof = c.n_steps * per, self.robot.dof
+        alpha = ev.alpha[m][:, None]
+        coef = np.zeros((n, 2, dof))
+        coef[row, 0], coef[row, 1] = (1 - alpha) * grad, alpha * grad
+        lower = np.full(n, -np.inf)
+        lower[row] = self._target(ev.env_req[m, k]) - ev.env[m, k]
+        lower[row] += np.einsum("kd,kd->k", grad, self.configs(traj, segment, ev.alpha[m]))
+        segments = np.repeat(np.arange(c.n_steps), per)
         return PenaltyRows(
-            waypoint=np.stack([seg, seg + 1], axis=1),
+            waypoint=np.stack([segments, segments + 1], axis=1),
             coef=coef,
             lower=lower,
             upper=np.full(n, np.inf),
-            slack=seg * groups + group,
+            slack=segments,
             sign=np.ones(n),
-            weight=np.full(self.cfg.n_steps * groups, mu),
+            weight=np.full(c.n_steps, mu),
         )
 
-    def _step_rows(self, mu: float) -> PenaltyRows:
-        """-max_step <= q_{t+1} - q_t <= max_step per joint, one shared slack per step."""
+    def _self_rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> PenaltyRows:
+        """value + grad . (q_t - q0_t) + s_t >= required for the self contact of least slack of
+        each link pair (or arm link and body field) within the margin, for the `self_rows` pairs
+        of least slack at each inner waypoint t."""
+        c, sc = self.cfg, ev.contacts
+        per, inner = c.self_rows, c.n_steps - 1
+        slack = sc.value - ev.self_req
+        (index,) = np.nonzero((sc.config > 0) & (sc.config < c.n_steps) & (slack < c.margin))
+        pair = sc.config[index] * self._pair_groups + self.self_collision.key_group[sc.key[index]]
+        index = index[_least_slack(slack[index], pair, 1)]
+        index = index[_least_slack(slack[index], sc.config[index], per)]
+        keep = SelfContacts(*(a[index] for a in _fields(sc)))
+        grad = self.self_collision.rows(ev.waypoints, keep)
+        t = keep.config
+        row = (t - 1) * per + _rank(t)
+        n, dof = inner * per, self.robot.dof
+        coef = np.zeros((n, 2, dof))
+        coef[row, 0] = grad
+        lower = np.full(n, -np.inf)
+        lower[row] = self._target(ev.self_req[index]) - keep.value
+        lower[row] += np.einsum("kd,kd->k", grad, traj[t])
+        waypoints = np.repeat(np.arange(1, c.n_steps), per)
+        return PenaltyRows(
+            waypoint=np.stack([waypoints, np.full(n, -1)], axis=1),
+            coef=coef,
+            lower=lower,
+            upper=np.full(n, np.inf),
+            slack=waypoints - 1,
+            sign=np.ones(n),
+            weight=np.full(inner, mu),
+        )
+
+    def _target(self, required: np.ndarray) -> np.ndarray:
+        """What a row aims for: half the tolerance inside the required distance, so that
+        linearisation error does not leave a result violating by a hair (the body fields'
+        gradients jump at voxel faces)."""
+        return required + 0.5 * self.cfg.constraint_tol
+
+    def _step_rows(self) -> PenaltyRows:
+        """-max_step <= q_{t+1} - q_t <= max_step per joint, as hard rows."""
         T, dof, ms = self.cfg.n_steps, self.robot.dof, self.cfg.max_step
         t = np.repeat(np.arange(T), dof)
         eye = np.tile(np.eye(dof), (T, 1))
-        coef = np.stack([-eye, eye], axis=1)
-        both = np.concatenate
         n = T * dof
+        coef = np.stack([-eye, eye], axis=1)
         return PenaltyRows(
-            waypoint=both([np.stack([t, t + 1], 1)] * 2),
-            coef=both([coef, coef]),
-            lower=both([np.full(n, -np.inf), np.full(n, -ms)]),
-            upper=both([np.full(n, ms), np.full(n, np.inf)]),
-            slack=both([t, t]),
-            sign=both([-np.ones(n), np.ones(n)]),
-            weight=np.full(T, mu),
+            waypoint=np.stack([t, t + 1], 1),
+            coef=coef,
+            lower=np.full(n, -ms),
+            upper=np.full(n, ms),
+            slack=np.full(n, -1),
+            sign=np.ones(n),
+            weight=np.zeros(0),
+            support=coef != 0,
         )
 
 
-def _least_slack(slack: np.ndarray, group: tuple[np.ndarray, np.ndarray], count: int) -> np.ndarray:
-    """Indices of the `count` entries with the least slack in each group (given by two integer
-    keys per entry), ordered by group and then slack."""
-    order = np.lexsort((slack, group[1], group[0]))
-    a, b = group[0][order], group[1][order]
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
-    start = np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
-    return order[np.arange(len(order)) - start < count]
+def _least_slack(slack: np.ndarray, group: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the `count` entries with the least slack in each group (an integer key per
+    entry), ordered by group and then slack."""
+    order = np.lexsort((slack, group))
+    return order[_rank(group[order]) < count]
+
+
+def _rank(group: np.ndarray) -> np.ndarray:
+    """Position of each entry among the entries of its group, for entries sorted by group."""
+    first = np.ones(len(group), dtype=bool)
+    first[1:] = group[1:] != group[:-1]
+    start = np.maximum.accumulate(np.where(first, np.arange(len(group)), 0))
+    return np.arange(len(group)) - start

@@ -55,6 +55,29 @@ def random_initial_trajectory(
     return np.vstack([first, second[1:]])
 
 
+def within_step_bound(trajectory: np.ndarray, max_step: float) -> np.ndarray:
+    """The trajectory (T+1, dof) with every joint's steps within +-max_step, its endpoints kept:
+    each step is clipped and what the clipping removed is spread over the steps with room left,
+    in proportion to it (the step bounds are hard rows of every QP, which the trajectory the
+    trust region surrounds must meet). ValueError if the endpoints are too far apart."""
+    steps = np.diff(trajectory, axis=0)
+    if np.abs(steps).max(initial=0.0) <= max_step:
+        return trajectory
+    total = steps.sum(axis=0)
+    if np.any(np.abs(total) > len(steps) * max_step):
+        raise ValueError(
+            f"start and goal are {np.abs(total).max():.3f} apart in one joint, more than "
+            f"{len(steps)} steps of {max_step} allow"
+        )
+    clipped = np.clip(steps, -max_step, max_step)
+    missing = total - clipped.sum(axis=0)
+    room = np.where(missing > 0, max_step - clipped, max_step + clipped)
+    share = room / np.maximum(room.sum(axis=0), 1e-300)
+    out = np.vstack([trajectory[:1], trajectory[0] + np.cumsum(clipped + share * missing, axis=0)])
+    out[-1] = trajectory[-1]
+    return out
+
+
 class TrajOpt:
     """Plain TrajOpt on the observed map: formulation (1) without the pose terms (1d)."""
 
@@ -85,8 +108,13 @@ class TrajOpt:
     ) -> tuple[Evaluation, float]:
         """Constraint values at a trajectory and its merit: cost plus weighted violations."""
         ev = self.constraints.evaluate(traj, watch)
+        return ev, self._merit(traj, ev, terms, mu)
+
+    @staticmethod
+    def _merit(traj: np.ndarray, ev: Evaluation, terms: Sequence[Term], mu: float) -> float:
+        """The l1 merit of an evaluated trajectory under penalty weight mu."""
         extra = sum(term.penalty(traj, mu) for term in terms)
-        return ev, smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
+        return smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
 
     def _optimise(
         self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None, terms: Sequence[Term]
@@ -108,9 +136,11 @@ class TrajOpt:
                 )
             traj = np.clip(traj, robot.lower, robot.upper)
             traj[0], traj[-1] = start, goal
+        traj = within_step_bound(traj, c.max_step)
         mu, trust = c.penalty_init, c.trust_init
         ev, merit = self._measure(traj, terms, mu, watch)
         iterations = qp_solves = 0
+        qp = None
         last_error = np.inf
         status, stop = "", Stop.CONVERGED
         while not status:
@@ -119,7 +149,10 @@ class TrajOpt:
                 iterations += 1
                 groups = constraints.rows(traj, ev, mu, watch) + [t.rows(traj, mu) for t in terms]
                 t1 = time.perf_counter()
-                qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
+                if qp is None:
+                    qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
+                else:
+                    qp.update(groups)
                 qp_time += time.perf_counter() - t1
                 while True:
                     lo = np.maximum(traj[1:-1] - trust, robot.lower)
@@ -170,7 +203,7 @@ class TrajOpt:
             else:
                 mu *= c.penalty_factor
                 trust = max(trust, c.trust_init)
-                ev, merit = self._measure(traj, terms, mu, watch)
+                merit = self._merit(traj, ev, terms, mu)
                 continue
             status = f"{stop}, {verdict}"
         elapsed = time.perf_counter() - t_begin

@@ -97,8 +97,9 @@ def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(
 def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGeometry) -> None:
     """Stove variation 3's start has the upper arm 3 mm from the torso (their conservative
     spheres overlap). Along the motion the pair must stay at least as far apart as there and
-    reach self_distance after `endpoint_hold_steps + endpoint_relax_steps` (a flat allowance
-    of self_distance let TrajOpt cut 2 mm into the torso)."""
+    reach self_distance (and its swept margin) after `endpoint_hold_steps +
+    endpoint_relax_steps` (a flat allowance of self_distance let TrajOpt cut 2 mm into the
+    torso)."""
     cfg = TrajOptCfg()
     start = np.array([0.1123, -1.464, 1.2952, -0.6464, -1.4133, 0.7269, 0.0752, -0.5606])
     goal = np.array([0.386, -0.0669, 0.2785, -1.2065, -1.3692, 0.8832, 1.7156, 1.1281])
@@ -106,7 +107,7 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGe
     constraints = TrajOpt(geometry, DistanceField(free), cfg).constraints
     constraints.prepare(start, goal)
     ev = constraints.evaluate(np.linspace(start, goal, cfg.n_steps + 1))
-    contacts, step = ev.contacts, ev.seg[ev.contacts.config] + ev.alpha[ev.contacts.config]
+    contacts, step = ev.contacts, ev.contacts.config.astype(float)  # self contacts at waypoints
     first = step == 0
     pairs = zip(contacts.key[first], contacts.value[first], strict=True)
     close = {int(k): v for k, v in pairs if v < cfg.self_distance}
@@ -115,7 +116,8 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGe
         mine = contacts.key == key
         rate = cfg.self_distance / cfg.endpoint_relax_steps
         away = np.maximum(step[mine] - cfg.endpoint_hold_steps, 0.0)
-        wanted = np.minimum(cfg.self_distance, value + rate * away)
+        swept = cfg.self_distance + 0.5 * contacts.motion[mine] * (step[mine] > 0)
+        wanted = np.minimum(swept, value + rate * away)
         np.testing.assert_allclose(ev.self_req[mine], wanted, atol=cfg.constraint_tol)
 
 
