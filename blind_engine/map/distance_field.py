@@ -120,7 +120,16 @@ class DistanceField:
         """A lower bound (...,) of the signed distance at points (..., 3), within twice half a
         voxel diagonal of it: the nearest voxel centre's value less half the diagonal (outside
         the padded grid, as `query`)."""
-        return self.query(points, near=-np.inf)[0]
+        points = np.asarray(points, dtype=float)
+        p = points.reshape(-1, 3)
+        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
+        gap = p - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        if self._table is None:
+            return (self.padding + outside).reshape(points.shape[:-1])
+        flat, _ = self._nearest_centre(clamped)
+        inside = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
+        return np.where(outside > 0, self.padding + outside, inside).reshape(points.shape[:-1])
 
     def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):

@@ -4,12 +4,17 @@ Links moved by at most one joint (base, fixed torso, and everything on the torso
 head) form the body. Covering their large primitives with spheres is coarse (the base cylinder
 alone would reach ~20 cm beyond itself), so each arm link is checked against a distance field of
 the body links it may touch, voxelised once in the body joint's frame. Arm-arm pairs are sphere
-pairs, culled with the links' bounding spheres. Body-body pairs are not checked: the torso lift
-only slides its links along the fixed torso.
+pairs. Body-body pairs are not checked: the torso lift only slides its links along the fixed
+torso.
+
+Each contact also reports the position of its first point relative to the second (`relative`, in
+the frame its distance is measured in), so that a planner can bound the distance between two
+configurations: the distance is 1-Lipschitz in that relative position.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,9 +50,10 @@ class SelfContacts:
     key: np.ndarray
     #: signed distance, metres (K,)
     value: np.ndarray
-    #: largest displacement of one point relative to the other between the contact's
-    #: configuration and its neighbours in the batch, metres (K,); zero unless swept
-    motion: np.ndarray
+    #: position of the first point relative to the second (sphere pairs: in world axes) or to
+    #: the body joint (body fields: in its frame), metres (K, 3), and that frame's axes (K, 3, 3)
+    relative: np.ndarray
+    axes: np.ndarray
     #: unit normal pointing from the second point towards the first (K, 3)
     normal: np.ndarray
     #: the two points (K, 3) and the joints that move each (K, dof)
@@ -77,118 +83,113 @@ class SelfCollision:
         groups = {}
         for (arm, joint), links in partners.items():
             groups.setdefault((joint, frozenset(links)), []).append(arm)
+        #: per body field: its joint, the field, the arm spheres checked against it (grouped by
+        #: link, in link order), their links, and the first of their contact keys
         self._fields = []
+        offset = len(self._pairs)
         for (joint, links), arms in groups.items():
             arms = np.array(sorted(arms))
-            spheres = np.flatnonzero(np.isin(s.link, arms))  # grouped by link, in link order
-            self._fields.append((joint, _body_field(kinematics, joint, links), spheres, arms))
-        self.n_keys = len(self._pairs) + sum(len(f[2]) for f in self._fields)
+            spheres = np.flatnonzero(np.isin(s.link, arms))
+            field = _body_field(kinematics, joint, links)
+            self._fields.append((joint, field, spheres, arms, offset))
+            offset += len(spheres)
+        self.n_keys = offset
         first = len(self._link_pairs)
         groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
-        for _, _, spheres, arms in self._fields:
+        for _, _, spheres, arms, _ in self._fields:
             groups.append(first + np.searchsorted(arms, s.link[spheres]))
             first += len(arms)
         #: which link pair (or arm link and body field) each contact key belongs to, (n_keys,)
         self.key_group = np.concatenate(groups).astype(np.int64)
 
     def contacts(
+        self, batch: KinematicsBatch, near: float, refine: float | None = None
+    ) -> SelfContacts:
+        """Contacts closer than `near` at every configuration of a batch, evaluated as `at`
+        does."""
+        bound, _ = self._bounds(batch)
+        found = self.at(batch, *np.nonzero(bound < near), refine)
+        return _subset(found, found.value < near)
+
+    def sweep(
+        self, batch: KinematicsBatch, near: float, refine: float | None = None
+    ) -> tuple[SelfContacts, SelfContacts]:
+        """The contacts, at both ends, of each segment between consecutive configurations of a
+        batch and each key whose distance along the segment may fall below `near` by the
+        1-Lipschitz bound (f_a + f_b - |r_b - r_a|) / 2 (r: `relative`), evaluated as `at`
+        does with `refine` raised by |r_b - r_a| (the first's config is the segment)."""
+        bound, relative = self._bounds(batch)
+        moved = _norm(relative[1:] - relative[:-1])
+        segment, key = np.nonzero(0.5 * (bound[:-1] + bound[1:] - moved) < near)
+        if refine is not None:
+            refine = refine + moved[segment, key]
+        return self.at(batch, segment, key, refine), self.at(batch, segment + 1, key, refine)
+
+    def _bounds(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds (M, keys) of every contact's distance at every configuration of a batch
+        (the body fields' cheap ones), and the contacts' relative positions (M, keys, 3)."""
+        s = self.kinematics.spheres
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        relative = [batch.centres[:, i] - batch.centres[:, j]]
+        bound = [_norm(relative[0]) - s.radius[i] - s.radius[j]]
+        for joint, field, spheres, _, _ in self._fields:
+            rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
+            local = np.einsum("mba,msb->msa", rot, batch.centres[:, spheres] - pos[:, None])
+            relative.append(local)
+            bound.append(field.lower_bound(local) - s.radius[spheres])
+        return np.concatenate(bound, axis=1), np.concatenate(relative, axis=1)
+
+    def at(
         self,
         batch: KinematicsBatch,
-        near: float,
-        sweep: float = 0.0,
-        refine: float | None = None,
+        config: np.ndarray,
+        key: np.ndarray,
+        refine: float | np.ndarray | None = None,
     ) -> SelfContacts:
-        """Contacts at every configuration of a batch whose distance less `sweep` times their
-        `motion` is below `near` (a superset). Distances to the body fields below `refine` (plus
-        the same sweep allowance) are exact, the rest read from the fields' tables (default: all
-        exact)."""
+        """The contacts of given keys (K,) at given configurations (K,) of a batch. Distances to
+        the body fields below `refine` (a number or one per contact) are exact, the rest read
+        from the fields' tables (default: all exact)."""
         kin, s = self.kinematics, self.kinematics.spheres
-        # the farthest any contact's two points can move relative to each other between
-        # neighbouring configurations: each of them moves at most as far as the farthest sphere
-        reach = 0.0
-        if sweep and len(batch.centres) > 1:
-            step = np.linalg.norm(np.diff(batch.centres, axis=0), axis=2)
-            reach = sweep * 2.0 * float(step.max())
-        # every sphere pair at once: culling by the links' bounding spheres first (0.1-0.5 m
-        # across) costs more than it saves at a trajectory's waypoints
-        i, j = self._pairs[:, 0], self._pairs[:, 1]
-        diff = batch.centres[:, i] - batch.centres[:, j]
-        dist = np.sqrt(np.einsum("mpa,mpa->mp", diff, diff))
-        m, pair = np.nonzero(dist - s.radius[i] - s.radius[j] < near + reach)
-        i, j, diff, dist = i[pair], j[pair], diff[m, pair], dist[m, pair]
-        value = dist - s.radius[i] - s.radius[j]
-        motion = np.zeros(len(m))
-        if reach:
-            back, ahead = _neighbours(m, len(batch.centres))
-            motion = _displacement(
-                diff,
-                batch.centres[back, i] - batch.centres[back, j],
-                batch.centres[ahead, i] - batch.centres[ahead, j],
-            )
-            close = value - sweep * motion < near
-            m, pair, i, j, value = m[close], pair[close], i[close], j[close], value[close]
-            diff, dist, motion = diff[close], dist[close], motion[close]
-        normal = diff / np.maximum(dist, 1e-12)[:, None]
-        parts = [
-            (
-                m,
-                pair,
-                value,
-                motion,
-                normal,
-                batch.centres[m, i],
-                kin.support[i],
-                batch.centres[m, j],
-                kin.support[j],
-            )
-        ]
-        offset = len(self._pairs)
-        for joint, field, spheres, arms in self._fields:
-            rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
-            # links whose bounding sphere is far from the body are skipped whole
-            hub = np.einsum("mba,mlb->mla", rot, batch.link_centres[:, arms] - pos[:, None])
-            gap = field.lower_bound(hub)
-            lm, la = np.nonzero(gap - s.link_radius[arms] < near + reach)
-            first = np.searchsorted(s.link[spheres], arms[la])
-            counts = np.bincount(s.link[spheres], minlength=len(s.links))[arms[la]]
-            mm = np.repeat(lm, counts)
-            kk = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
-            sphere = spheres[kk]
-            here = _local(batch, joint, mm, sphere)
-            motion = np.zeros(len(mm))
-            if reach:
-                back, ahead = _neighbours(mm, len(batch.centres))
-                motion = _displacement(
-                    here, _local(batch, joint, back, sphere), _local(batch, joint, ahead, sphere)
-                )
-            allowance = s.radius[sphere] + sweep * motion
-            value, grad = field.query(
-                here,
-                near + allowance.max(initial=0.0),
-                None if refine is None else refine + allowance,
-            )
-            value = value - s.radius[sphere]
-            close = value - sweep * motion < near
-            mm, kk, value, motion = mm[close], kk[close], value[close], motion[close]
-            world = batch.centres[mm, spheres[kk]]
-            normal = np.einsum("kab,kb->ka", rot[mm], grad[close])
-            n = len(mm)
-            parts.append(
-                (
-                    mm,
-                    offset + kk,
-                    value,
-                    motion,
-                    normal,
-                    world,
-                    kin.support[spheres[kk]],
-                    world,
-                    np.broadcast_to(kin.joint_support[joint], (n, kin.robot.model.nv)),
-                )
-            )
-            offset += len(spheres)
-        cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
-        return SelfContacts(*cols)
+        config, key = np.asarray(config, dtype=np.int64), np.asarray(key, dtype=np.int64)
+        n, nv = len(key), kin.robot.model.nv
+        if refine is not None:
+            refine = np.broadcast_to(np.asarray(refine, dtype=float), (n,))
+        out = SelfContacts(
+            config,
+            key,
+            np.empty(n),
+            np.empty((n, 3)),
+            np.empty((n, 3, 3)),
+            np.empty((n, 3)),
+            np.empty((n, 3)),
+            np.empty((n, nv), dtype=bool),
+            np.empty((n, 3)),
+            np.empty((n, nv), dtype=bool),
+        )
+        (pair,) = np.nonzero(key < len(self._pairs))
+        m, i, j = config[pair], self._pairs[key[pair], 0], self._pairs[key[pair], 1]
+        diff = batch.centres[m, i] - batch.centres[m, j]
+        dist = np.linalg.norm(diff, axis=1)
+        out.value[pair] = dist - s.radius[i] - s.radius[j]
+        out.relative[pair], out.axes[pair] = diff, np.eye(3)
+        out.normal[pair] = diff / np.maximum(dist, 1e-12)[:, None]
+        out.point_a[pair], out.support_a[pair] = batch.centres[m, i], kin.support[i]
+        out.point_b[pair], out.support_b[pair] = batch.centres[m, j], kin.support[j]
+        for joint, field, spheres, _, offset in self._fields:
+            (mine,) = np.nonzero((key >= offset) & (key < offset + len(spheres)))
+            m, sphere = config[mine], spheres[key[mine] - offset]
+            rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
+            world = batch.centres[m, sphere]
+            local = np.einsum("kba,kb->ka", rot, world - pos)
+            radius = s.radius[sphere]
+            exact = None if refine is None else refine[mine] + radius
+            value, grad = field.query(local, refine=exact)
+            out.value[mine] = value - radius
+            out.relative[mine], out.axes[mine] = local, rot
+            out.normal[mine] = np.einsum("kab,kb->ka", rot, grad)
+            out.point_a[mine], out.support_a[mine] = world, kin.support[sphere]
+            out.point_b[mine], out.support_b[mine] = world, kin.joint_support[joint]
+        return out
 
     def rows(self, batch: KinematicsBatch, contacts: SelfContacts) -> np.ndarray:
         """Rows (K, dof): derivative of each contact's distance with respect to the joints."""
@@ -197,20 +198,14 @@ class SelfCollision:
         return rows - self.kinematics.point_rows(batch, c.config, c.point_b, c.support_b, n)
 
 
-def _neighbours(m: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
-    """The configurations before and after configurations m (K,) of `count` (the ends repeat)."""
-    return np.maximum(m - 1, 0), np.minimum(m + 1, count - 1)
+def _norm(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean norms (...,) of vectors (..., 3)."""
+    return np.sqrt(np.einsum("...a,...a->...", vectors, vectors))
 
 
-def _displacement(here: np.ndarray, back: np.ndarray, ahead: np.ndarray) -> np.ndarray:
-    """Largest displacement (K,) of positions (K, 3) from the neighbouring configurations'."""
-    return np.maximum(np.linalg.norm(here - back, axis=1), np.linalg.norm(ahead - here, axis=1))
-
-
-def _local(batch: KinematicsBatch, joint: int, m: np.ndarray, sphere: np.ndarray) -> np.ndarray:
-    """Centres (K, 3) of spheres at configurations m (K,) in the frame of a joint."""
-    rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
-    return np.einsum("kba,kb->ka", rot, batch.centres[m, sphere] - pos)
+def _subset(contacts: SelfContacts, keep: np.ndarray) -> SelfContacts:
+    """The contacts selected by a mask or an index array."""
+    return SelfContacts(*(getattr(contacts, f.name)[keep] for f in dataclasses.fields(contacts)))
 
 
 def _reachable_pairs(

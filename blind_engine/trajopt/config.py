@@ -33,6 +33,8 @@ class TrajOptCfg:
     #: closest self-contact link pairs, one row each): the QP's fixed pattern
     map_rows: int = 6
     self_rows: int = 4
+    #: QP rows per segment and chosen link (its closest configurations and spheres)
+    rows_per_link: int = 1
     #: distances within this of their requirement (by the fields' lower bounds) are computed
     #: exactly, the others read from the fields' float32 tables, metres
     exact_band: float = 0.01

@@ -5,11 +5,13 @@ configurations between waypoints, with a margin of half its motion to the neighb
 (swept spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves
 far get more interpolated configurations, so that the margin stays small however long the step
 (a margin fixed while linearising would otherwise demand clearance a long step cannot have,
-measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` at
-every waypoint with the same kind of margin: half the motion of one contact point relative to
-the other to the neighbouring waypoints. All configurations are handled at once: one batched
-kinematics call, one distance-field query, one self-collision query per evaluation; distances
-come from the fields' tables except within `exact_band` of their requirement.
+measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` along
+each segment, bounded from its two waypoints alone: a contact distance f is 1-Lipschitz in the
+relative position of its two points, so along a segment over which that position moves by L it
+stays above (f_a + f_b - L) / 2, the segment's clearance bound (its linearisation includes L's).
+All configurations are handled at once: one batched kinematics call, one distance-field query,
+one self-collision query per evaluation; distances come from the fields' tables except within
+`exact_band` of their requirement.
 
 The linearised rows have a fixed pattern, so that one QP serves a whole solve: per segment the
 `map_rows` closest of its moving links (one row each: its closest sphere), per waypoint the
@@ -51,9 +53,16 @@ class Evaluation:
     env_grad: np.ndarray
     #: distance each moving sphere must keep at each configuration, (M, S')
     env_req: np.ndarray
-    #: self-collision contacts at the waypoints (config = waypoint), and their required distances
-    contacts: SelfContacts
+    #: self contacts checked along segments: each key at the segment's first waypoint (config =
+    #: segment) and at its second, (K,) each
+    self_a: SelfContacts
+    self_b: SelfContacts
+    #: the segments' clearance bounds (K,), what they must reach (K,), and whether the bound
+    #: allows for the relative motion (it does not within an endpoint's relaxation, where the
+    #: motion may slide along at the endpoint's distance)
+    self_clear: np.ndarray
     self_req: np.ndarray
+    self_swept: np.ndarray
     #: violation sums (collision m, steps rad) and the largest violation
     collision_sum: float
     step_sum: float
@@ -134,7 +143,7 @@ class TrajectoryConstraints:
 
         A start or goal closer than d_s to the map cannot be moved; the required distance stays
         at the endpoint's own distance for `endpoint_hold_steps`, then rises to d_s over
-        `endpoint_relax_steps`. Self contacts: see `_self_required`.
+        `endpoint_relax_steps`. Self contacts: see `_self_segments`.
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
@@ -174,18 +183,28 @@ class TrajectoryConstraints:
         swept = c.safe_distance + 0.5 * moved
         return self._relaxed(swept, c.safe_distance, self._end_env, from_start[:, None])
 
-    def _self_required(self, contacts: SelfContacts) -> np.ndarray:
-        """Required distance of self contacts (K,) at waypoints: self_distance grown by half the
-        contact's relative motion to the neighbouring waypoints (a finger swept 2.5 cm through
-        the base between two waypoints that each kept self_distance, Stove), relaxed like the
-        map's near an endpoint where the pair is closer (the spheres overlap conservatively at
+    def _self_segments(
+        self, waypoints: KinematicsBatch
+    ) -> tuple[SelfContacts, SelfContacts, np.ndarray, np.ndarray, np.ndarray]:
+        """Self contacts along the segments: the keys whose bound may fall within the margin, at
+        both ends; their clearance bounds (f_a + f_b - L) / 2 and requirements: self_distance,
+        relaxed near an endpoint where the pair is closer (the spheres overlap conservatively at
         some rest poses; the Stove start has an upper arm 3 mm from the torso, which a flat
-        allowance of self_distance let the motion cut into)."""
-        c = self.cfg
-        at_end = (contacts.config == 0) | (contacts.config == c.n_steps)
-        swept = c.self_distance + np.where(at_end, 0.0, 0.5 * contacts.motion)
-        end = self._self_end[:, contacts.key]
-        return self._relaxed(swept, c.self_distance, end, contacts.config.astype(float))
+        allowance of self_distance let the motion cut into), where the bound is the mean of
+        f_a and f_b instead (the motion may slide along at the endpoint's distance)."""
+        c, sc = self.cfg, self.self_collision
+        a, b = sc.sweep(waypoints, c.self_distance + c.margin, c.self_distance + c.exact_band)
+        segment, key = a.config, a.key
+        moved = np.linalg.norm(b.relative - a.relative, axis=1)
+        required = self._relaxed(
+            np.full(len(key), c.self_distance),
+            c.self_distance,
+            self._self_end[:, key],
+            segment + 0.5,
+        )
+        swept = required >= c.self_distance
+        clear = 0.5 * (a.value + b.value - np.where(swept, moved, 0.0))
+        return a, b, clear, required, swept
 
     def evaluate(self, traj: np.ndarray, watch: Stopwatch | None = None) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof); the time it
@@ -205,19 +224,27 @@ class TrajectoryConstraints:
         t1 = time.perf_counter()
         env_req = self._env_required(batch, seg + alpha)
         env, grad = self._env(batch, float(env_req.max()) + c.margin, env_req + c.exact_band)
-        contacts = self.self_collision.contacts(
-            waypoints, c.self_distance + c.margin, 0.5, c.self_distance + c.exact_band
-        )
-        self_req = self._self_required(contacts)
+        self_a, self_b, self_clear, self_req, self_swept = self._self_segments(waypoints)
         t2 = time.perf_counter()
         watch.fk += t1 - t0
         watch.distance += t2 - t1
-        # l1 over segments of the largest map violation in each, and over waypoints of the
-        # largest self violation (the goal's counts with the last segment's)
-        per_group = np.zeros((c.n_steps, 2))
-        np.maximum.at(per_group[:, 0], seg, np.maximum(env_req - env, 0.0).max(axis=1))
-        slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_group[:, 1], np.minimum(contacts.config, c.n_steps - 1), slf)
+        # per segment, the sum of its map_rows largest link violations and of its self_rows
+        # largest pair violations (a norm of the violations, so an exact penalty as l1 is, and
+        # what the QP's rows model)
+        per_link = np.zeros((c.n_steps, len(self._moving_links)))
+        np.maximum.at(
+            per_link, (seg[:, None], self._moving_link_of[None, :]), np.maximum(env_req - env, 0.0)
+        )
+        slf = np.maximum(self_req - self_clear, 0.0)
+        per_pair = np.zeros((c.n_steps, self._pair_groups))
+        np.maximum.at(per_pair, (self_a.config, self.self_collision.key_group[self_a.key]), slf)
+        per_group = np.stack(
+            [
+                _largest(per_link, c.map_rows).sum(axis=1),
+                _largest(per_pair, c.self_rows).sum(axis=1),
+            ],
+            axis=1,
+        )
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
         # self contacts count as held within self_tolerance: the spheres are conservative by
         # 1-4 cm, and the body fields' gradients jump at voxel faces
@@ -231,91 +258,138 @@ class TrajectoryConstraints:
             env,
             grad,
             env_req,
-            contacts,
+            self_a,
+            self_b,
+            self_clear,
             self_req,
+            self_swept,
             float(per_group.sum()),
             float(step.sum()),
             worst,
         )
 
+    def slots(self, ev: Evaluation) -> tuple[int, int]:
+        """Links per segment and self-contact link pairs per segment that have a contact within
+        the margin, at most `map_rows` and `self_rows` (at least 1): the pattern the rows of an
+        evaluation need."""
+        c = self.cfg
+        inner = np.zeros(len(ev.seg), dtype=bool)
+        inner[1:-1] = True
+        m, k = np.nonzero((ev.env - ev.env_req < c.margin) & inner[:, None])
+        link = np.unique(ev.seg[m] * len(self._moving_links) + self._moving_link_of[k])
+        links = np.bincount(link // len(self._moving_links), minlength=1).max()
+        close = ev.self_clear - ev.self_req < c.margin
+        group = self.self_collision.key_group[ev.self_a.key[close]]
+        pair = np.unique(ev.self_a.config[close] * self._pair_groups + group)
+        pairs = np.bincount(pair // self._pair_groups, minlength=1).max()
+        return int(np.clip(links, 1, c.map_rows)), int(np.clip(pairs, 1, c.self_rows))
+
     def rows(
-        self, traj: np.ndarray, ev: Evaluation, mu: float, watch: Stopwatch
+        self,
+        traj: np.ndarray,
+        ev: Evaluation,
+        mu: float,
+        watch: Stopwatch,
+        slots: tuple[int, int],
     ) -> list[PenaltyRows]:
-        """Map, self-collision and step rows linearised at a trajectory, in the fixed pattern."""
+        """Map, self-collision and step rows linearised at a trajectory, with `slots` links and
+        self-contact pairs per segment (see `slots`)."""
         t0 = time.perf_counter()
-        env_rows = self._env_rows(traj, ev, mu)
-        self_rows = self._self_rows(traj, ev, mu)
+        env_rows = self._env_rows(traj, ev, mu, slots[0])
+        self_rows = self._self_rows(traj, ev, mu, slots[1])
         watch.fk += time.perf_counter() - t0
         return [env_rows, self_rows, self._step_rows()]
 
-    def _env_rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s_t >= required for the (configuration, sphere) pair
-        of least slack of each moving link within the margin, for the `map_rows` links of least
-        slack of each segment t."""
+    def _env_rows(self, traj: np.ndarray, ev: Evaluation, mu: float, links: int) -> PenaltyRows:
+        """value + grad . (q(m) - q0(m)) + s >= required for the `rows_per_link` (configuration,
+        sphere) pairs of least slack within the margin of each moving link, for the `links` links
+        of least slack of each segment; a link's rows share its slack."""
         c, kin = self.cfg, self.kinematics
-        per = c.map_rows
+        per = c.rows_per_link
         slack = ev.env - ev.env_req
         inner = np.zeros(len(ev.seg), dtype=bool)
         inner[1:-1] = True
         m, k = np.nonzero((slack < c.margin) & inner[:, None])
         link = ev.seg[m] * len(self._moving_links) + self._moving_link_of[k]
-        keep = _least_slack(slack[m, k], link, 1)
-        m, k = m[keep], k[keep]
-        keep = _least_slack(slack[m, k], ev.seg[m], per)
-        m, k = m[keep], k[keep]
+        keep = _least_slack(slack[m, k], link, per)
+        m, k, link = m[keep], k[keep], link[keep]
+        rank = _rank(link)
+        best = np.flatnonzero(rank == 0)
+        chosen = best[_least_slack(slack[m[best], k[best]], ev.seg[m[best]], links)]
+        slot = np.full(link.max(initial=-1) + 1, -1)
+        slot[link[chosen]] = _rank(ev.seg[m[chosen]])
+        keep = slot[link] >= 0
+        m, k, link, rank = m[keep], k[keep], link[keep], rank[keep]
         normal = ev.env_grad[m, k]
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
         grad = kin.normal_rows(ev.batch, m, self._moving[k], normal)
         segment = ev.seg[m]
-        row = segment * per + _rank(segment)
-        n, dof = c.n_steps * per, self.robot.dof
+        row = ((segment * links + slot[link]) * per) + rank
+        n, dof = c.n_steps * links * per, self.robot.dof
         alpha = ev.alpha[m][:, None]
         coef = np.zeros((n, 2, dof))
         coef[row, 0], coef[row, 1] = (1 - alpha) * grad, alpha * grad
         lower = np.full(n, -np.inf)
         lower[row] = self._target(ev.env_req[m, k]) - ev.env[m, k]
         lower[row] += np.einsum("kd,kd->k", grad, self.configs(traj, segment, ev.alpha[m]))
+        segments = np.repeat(np.arange(c.n_steps), links * per)
+        return PenaltyRows(
+            waypoint=np.stack([segments, segments + 1], axis=1),
+            coef=coef,
+            lower=lower,
+            upper=np.full(n, np.inf),
+            slack=np.arange(n) // per,
+            sign=np.ones(n),
+            weight=np.full(n // per, mu),
+        )
+
+    def _self_rows(self, traj: np.ndarray, ev: Evaluation, mu: float, per: int) -> PenaltyRows:
+        """bound + grad_a . (q_t - q0_t) + grad_b . (q_t+1 - q0_t+1) + s >= required for the
+        self contact of least slack of each link pair (or arm link and body field) within the
+        margin, for the `per` pairs of least slack along each segment t."""
+        c, sc = self.cfg, self.self_collision
+        slack = ev.self_clear - ev.self_req
+        (index,) = np.nonzero(slack < c.margin)
+        t = ev.self_a.config[index]
+        index = index[
+            _least_slack(
+                slack[index], t * self._pair_groups + sc.key_group[ev.self_a.key[index]], 1
+            )
+        ]
+        index = index[_least_slack(slack[index], ev.self_a.config[index], per)]
+        a = SelfContacts(*(x[index] for x in _fields(ev.self_a)))
+        b = SelfContacts(*(x[index] for x in _fields(ev.self_b)))
+        step = b.relative - a.relative
+        length = np.linalg.norm(step, axis=1, keepdims=True)
+        direction = np.where(ev.self_swept[index, None], step / np.maximum(length, 1e-12), 0.0)
+        # d|r_b - r_a| / dq: the contacts' rows along the relative motion instead of the normal
+        along_a = sc.rows(
+            ev.waypoints, dataclasses.replace(a, normal=np.einsum("kab,kb->ka", a.axes, direction))
+        )
+        along_b = sc.rows(
+            ev.waypoints, dataclasses.replace(b, normal=np.einsum("kab,kb->ka", b.axes, direction))
+        )
+        grad_a = 0.5 * (sc.rows(ev.waypoints, a) + along_a)
+        grad_b = 0.5 * (sc.rows(ev.waypoints, b) - along_b)
+        t = a.config
+        row = t * per + _rank(t)
+        n, dof = c.n_steps * per, self.robot.dof
+        coef = np.zeros((n, 2, dof))
+        coef[row, 0], coef[row, 1] = grad_a, grad_b
+        lower = np.full(n, -np.inf)
+        lower[row] = self._target(ev.self_req[index]) - ev.self_clear[index]
+        lower[row] += np.einsum("kd,kd->k", grad_a, traj[t]) + np.einsum(
+            "kd,kd->k", grad_b, traj[t + 1]
+        )
         segments = np.repeat(np.arange(c.n_steps), per)
         return PenaltyRows(
             waypoint=np.stack([segments, segments + 1], axis=1),
             coef=coef,
             lower=lower,
             upper=np.full(n, np.inf),
-            slack=segments,
+            slack=np.arange(n),
             sign=np.ones(n),
-            weight=np.full(c.n_steps, mu),
-        )
-
-    def _self_rows(self, traj: np.ndarray, ev: Evaluation, mu: float) -> PenaltyRows:
-        """value + grad . (q_t - q0_t) + s_t >= required for the self contact of least slack of
-        each link pair (or arm link and body field) within the margin, for the `self_rows` pairs
-        of least slack at each inner waypoint t."""
-        c, sc = self.cfg, ev.contacts
-        per, inner = c.self_rows, c.n_steps - 1
-        slack = sc.value - ev.self_req
-        (index,) = np.nonzero((sc.config > 0) & (sc.config < c.n_steps) & (slack < c.margin))
-        pair = sc.config[index] * self._pair_groups + self.self_collision.key_group[sc.key[index]]
-        index = index[_least_slack(slack[index], pair, 1)]
-        index = index[_least_slack(slack[index], sc.config[index], per)]
-        keep = SelfContacts(*(a[index] for a in _fields(sc)))
-        grad = self.self_collision.rows(ev.waypoints, keep)
-        t = keep.config
-        row = (t - 1) * per + _rank(t)
-        n, dof = inner * per, self.robot.dof
-        coef = np.zeros((n, 2, dof))
-        coef[row, 0] = grad
-        lower = np.full(n, -np.inf)
-        lower[row] = self._target(ev.self_req[index]) - keep.value
-        lower[row] += np.einsum("kd,kd->k", grad, traj[t])
-        waypoints = np.repeat(np.arange(1, c.n_steps), per)
-        return PenaltyRows(
-            waypoint=np.stack([waypoints, np.full(n, -1)], axis=1),
-            coef=coef,
-            lower=lower,
-            upper=np.full(n, np.inf),
-            slack=waypoints - 1,
-            sign=np.ones(n),
-            weight=np.full(inner, mu),
+            weight=np.full(n, mu),
         )
 
     def _target(self, required: np.ndarray) -> np.ndarray:
@@ -341,6 +415,13 @@ class TrajectoryConstraints:
             weight=np.zeros(0),
             support=coef != 0,
         )
+
+
+def _largest(values: np.ndarray, count: int) -> np.ndarray:
+    """The `count` largest entries of each row of values (n, m), or all of them if fewer."""
+    if values.shape[1] <= count:
+        return values
+    return -np.partition(-values, count - 1, axis=1)[:, :count]
 
 
 def _least_slack(slack: np.ndarray, group: np.ndarray, count: int) -> np.ndarray:

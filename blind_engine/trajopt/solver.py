@@ -140,16 +140,21 @@ class TrajOpt:
         mu, trust = c.penalty_init, c.trust_init
         ev, merit = self._measure(traj, terms, mu, watch)
         iterations = qp_solves = 0
-        qp = None
+        # the QP's pattern grows when a linearisation needs more rows per segment than it has
+        qp, slots = None, (0, 0)
         last_error = np.inf
         status, stop = "", Stop.CONVERGED
         while not status:
             converged = False
             while not converged and iterations < c.max_iterations:
                 iterations += 1
-                groups = constraints.rows(traj, ev, mu, watch) + [t.rows(traj, mu) for t in terms]
+                need = constraints.slots(ev)
+                grow = any(n > s for n, s in zip(need, slots, strict=True))
+                slots = tuple(max(n, s) for n, s in zip(need, slots, strict=True))
+                groups = constraints.rows(traj, ev, mu, watch, slots)
+                groups += [t.rows(traj, mu) for t in terms]
                 t1 = time.perf_counter()
-                if qp is None:
+                if qp is None or grow:
                     qp = TrajectoryQP(start, goal, c.n_steps, groups, self._qp_settings)
                 else:
                     qp.update(groups)

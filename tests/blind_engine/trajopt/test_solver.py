@@ -97,9 +97,10 @@ def test_start_nearer_than_safe_distance_is_left_within_the_relaxation(
 def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGeometry) -> None:
     """Stove variation 3's start has the upper arm 3 mm from the torso (their conservative
     spheres overlap). Along the motion the pair must stay at least as far apart as there and
-    reach self_distance (and its swept margin) after `endpoint_hold_steps +
-    endpoint_relax_steps` (a flat allowance of self_distance let TrajOpt cut 2 mm into the
-    torso)."""
+    reach self_distance after `endpoint_hold_steps + endpoint_relax_steps` (a flat allowance
+    of self_distance let TrajOpt cut 2 mm into the torso); within that relaxation a segment's
+    bound is the mean of its ends' distances (the motion may slide along), beyond it the
+    Lipschitz bound that allows for the pair's relative motion."""
     cfg = TrajOptCfg()
     start = np.array([0.1123, -1.464, 1.2952, -0.6464, -1.4133, 0.7269, 0.0752, -0.5606])
     goal = np.array([0.386, -0.0669, 0.2785, -1.2065, -1.3692, 0.8832, 1.7156, 1.1281])
@@ -107,18 +108,23 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGe
     constraints = TrajOpt(geometry, DistanceField(free), cfg).constraints
     constraints.prepare(start, goal)
     ev = constraints.evaluate(np.linspace(start, goal, cfg.n_steps + 1))
-    contacts, step = ev.contacts, ev.contacts.config.astype(float)  # self contacts at waypoints
-    first = step == 0
-    pairs = zip(contacts.key[first], contacts.value[first], strict=True)
-    close = {int(k): v for k, v in pairs if v < cfg.self_distance}
+    a, b, segment = ev.self_a, ev.self_b, ev.self_a.config
+    first = segment == 0
+    close = {int(k): v for k, v in zip(a.key[first], a.value[first], strict=True) if v < 0.005}
     assert close, "the start should have overlapping spheres"
     for key, value in close.items():
-        mine = contacts.key == key
+        mine = a.key == key
         rate = cfg.self_distance / cfg.endpoint_relax_steps
-        away = np.maximum(step[mine] - cfg.endpoint_hold_steps, 0.0)
-        swept = cfg.self_distance + 0.5 * contacts.motion[mine] * (step[mine] > 0)
-        wanted = np.minimum(swept, value + rate * away)
+        away = np.maximum(segment[mine] + 0.5 - cfg.endpoint_hold_steps, 0.0)
+        wanted = np.minimum(cfg.self_distance, value + rate * away)
         np.testing.assert_allclose(ev.self_req[mine], wanted, atol=cfg.constraint_tol)
+        swept = ev.self_req[mine] >= cfg.self_distance
+        assert not swept[0]
+        np.testing.assert_array_equal(ev.self_swept[mine], swept)
+        moved = np.linalg.norm(b.relative[mine] - a.relative[mine], axis=1)
+        mean = 0.5 * (a.value[mine] + b.value[mine])
+        bound = np.where(ev.self_swept[mine], mean - 0.5 * moved, mean)
+        np.testing.assert_allclose(ev.self_clear[mine], bound)
 
 
 def test_self_contact_between_waypoints_is_a_violation(geometry: RobotGeometry) -> None:
