@@ -1,6 +1,7 @@
 """`blind bench ...`: benchmarks. `blind bench trajopt` times TrajOpt and Guided TrajOpt on the
 observed maps of a task's variations and calibrates the worlds (how often the planner, blind to
-unsensed faces and hazards, is truly safe; how often it succeeds when it sees everything)."""
+unsensed faces and hazards, is truly safe; how often it succeeds when it sees everything), with
+OMPL's RRT-Connect plus simplification on the same maps as a peer."""
 
 from __future__ import annotations
 
@@ -13,11 +14,18 @@ from typing import Any
 import numpy as np
 
 #: methods of `blind bench trajopt`, in the order they are printed
-METHODS: tuple[str, ...] = ("trajopt", "guided_trajopt", "trajopt_random", "trajopt_full_world")
+METHODS: tuple[str, ...] = (
+    "trajopt",
+    "guided_trajopt",
+    "trajopt_random",
+    "trajopt_full_world",
+    "ompl_rrtconnect",
+)
 #: guidance targets taken from a collision-free trajectory
 N_TARGETS: int = 7
 #: initialisations tried by TrajOpt on the full world before a variation counts as infeasible:
-#: the straight line, then random via-points as TRAJOPT's (Stove: 14 of 20 variations solved)
+#: its default one, then sampled paths of other seeds (random via-points as TRAJOPT's where the
+#: sampler finds none)
 FULL_WORLD_ATTEMPTS: int = 12
 
 
@@ -62,8 +70,33 @@ def _record(result: Any, safe: bool, cpu_ms: float) -> dict[str, Any]:
         "fk_ms": 1e3 * p.fk,
         "distance_ms": 1e3 * p.distance,
         "other_ms": 1e3 * p.other,
+        "sampling_ms": 1e3 * p.sampling,
         "targets_met": list(result.targets_met),
         "status": result.status,
+        "path_length": result.path_length,
+        "init": result.init,
+    }
+
+
+def _path_record(path: np.ndarray | None, safe: bool, cpu_ms: float, ms: float) -> dict[str, Any]:
+    """A sampling-based planner's path as a benchmark record (its time is all sampling)."""
+    found = path is not None
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if found else None
+    return {
+        "success": found,
+        "safe": bool(found and safe),
+        "ms": ms,
+        "cpu_ms": cpu_ms,
+        "iterations": 0,
+        "qp_ms": 0.0,
+        "fk_ms": 0.0,
+        "distance_ms": 0.0,
+        "other_ms": 0.0,
+        "sampling_ms": ms,
+        "targets_met": [],
+        "status": "found" if found else "not found",
+        "path_length": length,
+        "init": "sampled",
     }
 
 
@@ -71,6 +104,7 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     """One variation: every method's solve, timed, and judged by the exact checker."""
     from blind_engine.map.distance_field import DistanceField
     from blind_engine.trajopt.guided import GuidedTrajOpt
+    from blind_engine.trajopt.sampled import sampled_path
     from blind_engine.trajopt.solver import TrajOpt, random_initial_trajectory
     from sim_scenes.ground_truth import GroundTruth
     from sim_scenes.robot import planning_geometry
@@ -98,14 +132,16 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     randomised, cpu = _timed(seen.solve, start, goal, init)
     out["trajopt_random"] = _record(randomised, safe(randomised.trajectory), cpu)
     # the world is feasible if TrajOpt that sees all of it finds a safe motion from one of a few
-    # initialisations (straight line, then random via-points); time and iterations are those of
-    # the last attempt
+    # initialisations (its default, then sampled paths of other seeds, else random via-points);
+    # time and iterations are those of the last attempt
     for attempt in range(FULL_WORLD_ATTEMPTS):
         init = None
         if attempt:
-            init = random_initial_trajectory(
-                start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
-            )
+            init = full.sampled_trajectory(start, goal, seed=full.cfg.sampling.seed + attempt)
+            if init is None:
+                init = random_initial_trajectory(
+                    start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
+                )
         world, cpu = _timed(full.solve, start, goal, init)
         world_safe = world.success and safe(world.trajectory)
         if world_safe:
@@ -114,6 +150,13 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     source = world.trajectory if world_safe else plain.trajectory
     result, cpu = _timed(guided.solve, start, goal, _targets(guided, source))
     out["guided_trajopt"] = _record(result, safe(result.trajectory), cpu)
+    # the peer: RRT-Connect and simplification on the observed map, the validity TrajOpt's
+    # sampled initialisation uses
+    t0, wall = time.process_time(), time.perf_counter()
+    seen.constraints.prepare(start, goal)
+    path = sampled_path(seen.constraints, start, goal, seen.cfg.sampling, seen.cfg.sampling.seed)
+    cpu, wall = 1e3 * (time.process_time() - t0), 1e3 * (time.perf_counter() - wall)
+    out["ompl_rrtconnect"] = _path_record(path, path is not None and safe(path), cpu, wall)
     return out
 
 
@@ -124,6 +167,7 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     iterations = np.array([r["iterations"] for r in records])
     total = ms.sum()
     met = [m for r in records for m in r["targets_met"]]
+    lengths = [r["path_length"] for r in records if r.get("path_length") is not None]
     return {
         "solves": len(records),
         "success_rate": float(np.mean([r["success"] for r in records])),
@@ -136,11 +180,13 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         "median_qp_ms_per_iteration": float(np.median(qp / np.maximum(iterations, 1))),
         "qp_share": float(qp.sum() / total),
         "profile_share": {
-            part: float(sum(r[f"{part}_ms"] for r in records) / total)
-            for part in ("fk", "distance", "qp", "other")
+            part: float(sum(r.get(f"{part}_ms", 0.0) for r in records) / total)
+            for part in ("fk", "distance", "qp", "other", "sampling")
         },
         "targets_met_rate": float(np.mean(met)) if met else None,
         "median_attempts": float(np.median([r.get("attempts", 1) for r in records])),
+        "median_path_length": float(np.median(lengths)) if lengths else None,
+        "sampled_init_rate": float(np.mean([r.get("init") == "sampled" for r in records])),
         "statuses": sorted({r["status"] for r in records}),
     }
 
@@ -171,20 +217,24 @@ def format_report(report: dict[str, dict[str, Any]]) -> str:
     lines = []
     head = (
         f"{'method':<20}{'solves':>7}{'success':>9}{'safe':>7}{'median':>9}{'p90':>9}{'cpu':>9}"
-        f"{'iters':>7}{'qp/it':>8}{'qp%':>6}{'fk%':>6}{'dist%':>7}{'other%':>8}{'met':>6}"
+        f"{'iters':>7}{'qp/it':>8}{'qp%':>6}{'fk%':>6}{'dist%':>7}{'other%':>8}{'smp%':>6}"
+        f"{'met':>6}{'length':>8}"
     )
     for task, methods in report.items():
         lines += [f"== {task}", head]
         for name, s in methods.items():
             share = s["profile_share"]
             met = "" if s["targets_met_rate"] is None else f"{s['targets_met_rate']:.2f}"
+            length = s.get("median_path_length")
+            length = "" if length is None else f"{length:.2f}"
             lines.append(
                 f"{name:<20}{s['solves']:>7}{s['success_rate']:>9.2f}{s['truly_safe_rate']:>7.2f}"
                 f"{s['median_ms']:>7.0f}ms{s['p90_ms']:>7.0f}ms{s['median_cpu_ms']:>7.0f}ms"
                 f"{s['median_iterations']:>7.0f}"
                 f"{s['median_qp_ms_per_iteration']:>6.1f}ms{100 * share['qp']:>6.0f}"
                 f"{100 * share['fk']:>6.0f}{100 * share['distance']:>7.0f}"
-                f"{100 * share['other']:>8.0f}{met:>6}"
+                f"{100 * share['other']:>8.0f}{100 * share.get('sampling', 0.0):>6.0f}"
+                f"{met:>6}{length:>8}"
             )
         lines.append(
             "calibration: trajopt_random 'safe' is the TRAJOPT baseline's true safety (paper: "

@@ -131,6 +131,30 @@ class DistanceField:
         inside = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
         return np.where(outside > 0, self.padding + outside, inside).reshape(points.shape[:-1])
 
+    def at_least(self, points: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
+        """Whether the signed distance at points (..., 3) is at least `threshold` (a number or
+        one per point), computed exactly only where the nearest voxel centre's value cannot
+        decide (within half a voxel diagonal of it); outside the padded grid, by the lower
+        bound."""
+        points = np.asarray(points, dtype=float)
+        lead = points.shape[:-1]
+        p = points.reshape(-1, 3)
+        threshold = np.broadcast_to(np.asarray(threshold, dtype=float), lead).reshape(-1)
+        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
+        gap = p - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        if self._table is None:
+            return (self.padding + outside >= threshold).reshape(lead)
+        flat, _ = self._nearest_centre(clamped)
+        centre = self._values_flat[flat]
+        slack = HALF_DIAGONAL * self.resolution
+        inside = outside == 0
+        out = np.where(inside, centre - slack >= threshold, self.padding + outside >= threshold)
+        unsure = np.flatnonzero(inside & ~out & (centre + slack >= threshold))
+        if len(unsure):
+            out[unsure] = self._exact(p[unsure])[0] >= threshold[unsure]
+        return out.reshape(lead)
+
     def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):
         within `2 * HALF_DIAGONAL * resolution` of the exact value (and exact along a voxel face);
@@ -218,3 +242,54 @@ def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.nda
     grid = np.indices(mask.shape)
     gap = np.maximum(np.abs(grid - nearest) * res - 0.5 * res, 0.0)
     return np.sqrt(np.sum(gap**2, axis=0)), nearest.astype(np.int32)
+
+
+class FieldStack:
+    """Several distance fields of one voxel size answered in one call, each point naming its
+    field: the per-call cost of numpy, not the points, dominates small queries (a sampler's
+    validity check asks for a few configurations at a time)."""
+
+    def __init__(self, fields: list[DistanceField]) -> None:
+        if len({f.resolution for f in fields}) > 1:
+            raise ValueError(f"fields of one voxel size only, got {[f.resolution for f in fields]}")
+        self.fields = fields
+        self.resolution = fields[0].resolution if fields else 1.0
+        self._values = np.concatenate([f._values_flat for f in fields] or [np.zeros(0)])
+        self._offset = np.cumsum([0] + [f._values_flat.size for f in fields])[:-1]
+        self._first = np.array([f.first_centre for f in fields]).reshape(-1, 3)
+        self._upper = np.array([f._upper for f in fields]).reshape(-1, 3)
+        self._last = np.array([np.array(f.shape) - 1 for f in fields]).reshape(-1, 3)
+        self._strides = np.array([f._strides for f in fields]).reshape(-1, 3)
+        self._padding = np.array([f.padding for f in fields])
+
+    def _centre(self, points: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest voxel centre's value (k,) of points (k, 3) in fields (k,), and their
+        distance outside their padded grids (k,)."""
+        first = self._first[field]
+        clamped = np.minimum(np.maximum(points, first), self._upper[field])
+        gap = points - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        u = np.rint((clamped - first) / self.resolution)
+        u = np.minimum(np.maximum(u, 0), self._last[field]).astype(np.int64)
+        flat = self._offset[field] + np.einsum("ka,ka->k", u, self._strides[field])
+        return self._values[flat], outside
+
+    def lower_bound(self, points: np.ndarray, field: np.ndarray) -> np.ndarray:
+        """`DistanceField.lower_bound` at points (k, 3) in fields (k,)."""
+        centre, outside = self._centre(points, field)
+        inside = centre - HALF_DIAGONAL * self.resolution
+        return np.where(outside > 0, self._padding[field] + outside, inside)
+
+    def at_least(self, points: np.ndarray, field: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+        """Whether the distance at points (k, 3) in fields (k,) is at least threshold (k,), as
+        `DistanceField.at_least` decides it."""
+        centre, outside = self._centre(points, field)
+        slack = HALF_DIAGONAL * self.resolution
+        inside = outside == 0
+        padded = self._padding[field] + outside
+        out = np.where(inside, centre - slack >= threshold, padded >= threshold)
+        unsure = np.flatnonzero(inside & ~out & (centre + slack >= threshold))
+        for f in np.unique(field[unsure]):
+            mine = unsure[field[unsure] == f]
+            out[mine] = self.fields[f]._exact(points[mine])[0] >= threshold[mine]
+        return out

@@ -50,6 +50,25 @@ class SphereKinematics:
         self.joint_support = support
         self.support = support[self.spheres.joint]
         self._axes = _joint_axes(model, model.createData())
+        #: per joint: parent, placement rotation and translation, velocity index, axis, whether
+        #: prismatic, and the axis' cross-product matrix and its square (Rodrigues' formula)
+        self._chain = []
+        for j in range(1, model.njoints):
+            place, (axis, prismatic) = model.jointPlacements[j], self._axes[j]
+            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            self._chain.append(
+                (
+                    j,
+                    model.parents[j],
+                    np.array(place.rotation),
+                    np.array(place.translation),
+                    model.joints[j].idx_v,
+                    axis,
+                    prismatic,
+                    k,
+                    k @ k,
+                )
+            )
 
     def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
         """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
@@ -66,20 +85,18 @@ class SphereKinematics:
         rot[:, 0], pos[:, 0] = np.eye(3), 0.0
         jv = np.zeros((m, 3, model.nv))
         jw = np.zeros((m, 3, model.nv))
-        for j in range(1, nj):
-            parent, place = model.parents[j], model.jointPlacements[j]
-            iv = model.joints[j].idx_v
-            axis, prismatic = self._axes[j]
-            base_rot = rot[:, parent] @ place.rotation
-            pos[:, j] = pos[:, parent] + rot[:, parent] @ place.translation
+        for j, parent, place_rot, place_pos, iv, axis, prismatic, k, kk in self._chain:
+            base_rot = rot[:, parent] @ place_rot
+            pos[:, j] = pos[:, parent] + rot[:, parent] @ place_pos
             world_axis = base_rot @ axis
             if prismatic:
                 rot[:, j] = base_rot
                 pos[:, j] += world_axis * qs[:, iv, None]
                 jv[:, :, iv] = world_axis
             else:
-                rot[:, j] = base_rot @ _rotations(axis, qs[:, iv])
-                jv[:, :, iv] = np.cross(pos[:, j], world_axis)
+                angle = qs[:, iv, None, None]
+                rot[:, j] = base_rot @ (np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * kk)
+                jv[:, :, iv] = _cross(pos[:, j], world_axis)
                 jw[:, :, iv] = world_axis
         s = self.spheres
         centres = np.einsum("msab,sb->msa", rot[:, s.joint], s.local) + pos[:, s.joint]
@@ -105,7 +122,7 @@ class SphereKinematics:
         """Rows (K, dof): derivative of normal . p for points (K, 3) moved by the joints in
         support (K, dof) at configurations config (K,)."""
         rows = np.einsum("ka,kad->kd", normal, batch.jv[config])
-        rows += np.einsum("ka,kad->kd", np.cross(points, normal), batch.jw[config])
+        rows += np.einsum("ka,kad->kd", _cross(points, normal), batch.jw[config])
         return rows * support
 
     def point_jacobians(
@@ -132,8 +149,13 @@ def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray,
     return axes
 
 
-def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotation matrices (M, 3, 3) about a unit axis by angles (M,), Rodrigues' formula."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products (M, 3) of vectors (M, 3) (np.cross costs ~20 us a call in overhead)."""
+    return np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )

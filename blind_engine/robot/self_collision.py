@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg
+from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg, FieldStack
 from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
 from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.spheres import distance_outside
@@ -94,6 +94,16 @@ class SelfCollision:
             self._fields.append((joint, field, spheres, arms, offset))
             offset += len(spheres)
         self.n_keys = offset
+        #: the body keys (after the sphere pairs): their sphere, joint and field, and the fields
+        #: stacked for one lookup of all of them
+        self._body = np.concatenate([f[2] for f in self._fields] or [np.zeros(0, dtype=int)])
+        self._body_joint = np.concatenate(
+            [np.full(len(f[2]), f[0]) for f in self._fields] or [np.zeros(0, dtype=int)]
+        )
+        self._body_field = np.concatenate(
+            [np.full(len(f[2]), i) for i, f in enumerate(self._fields)] or [np.zeros(0, dtype=int)]
+        )
+        self._stack = FieldStack([f[1] for f in self._fields])
         first = len(self._link_pairs)
         groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
         for _, _, spheres, arms, _ in self._fields:
@@ -125,19 +135,43 @@ class SelfCollision:
             refine = refine + moved[segment, key]
         return self.at(batch, segment, key, refine), self.at(batch, segment + 1, key, refine)
 
+    def keeps(self, batch: KinematicsBatch, need: np.ndarray) -> np.ndarray:
+        """Whether each configuration of a batch keeps every contact at least `need` (one per
+        key) apart, the body fields' distances computed exactly only where their bounds cannot
+        decide."""
+        s = self.kinematics.spheres
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        gap = _norm(batch.centres[:, i] - batch.centres[:, j]) - s.radius[i] - s.radius[j]
+        ok = np.all(gap >= need[: len(self._pairs)], axis=1)
+        local = self._local(batch)
+        m = len(batch.centres)
+        threshold = np.tile(need[len(self._pairs) :] + s.radius[self._body], m)
+        field = np.tile(self._body_field, m)
+        clear = self._stack.at_least(local.reshape(-1, 3), field, threshold)
+        return ok & clear.reshape(m, len(self._body)).all(axis=1)
+
     def _bounds(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds (M, keys) of every contact's distance at every configuration of a batch
         (the body fields' cheap ones), and the contacts' relative positions (M, keys, 3)."""
         s = self.kinematics.spheres
         i, j = self._pairs[:, 0], self._pairs[:, 1]
-        relative = [batch.centres[:, i] - batch.centres[:, j]]
-        bound = [_norm(relative[0]) - s.radius[i] - s.radius[j]]
-        for joint, field, spheres, _, _ in self._fields:
-            rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
-            local = np.einsum("mba,msb->msa", rot, batch.centres[:, spheres] - pos[:, None])
-            relative.append(local)
-            bound.append(field.lower_bound(local) - s.radius[spheres])
-        return np.concatenate(bound, axis=1), np.concatenate(relative, axis=1)
+        pair = batch.centres[:, i] - batch.centres[:, j]
+        local = self._local(batch)
+        m = len(batch.centres)
+        body = self._stack.lower_bound(local.reshape(-1, 3), np.tile(self._body_field, m))
+        bound = np.concatenate(
+            [
+                _norm(pair) - s.radius[i] - s.radius[j],
+                body.reshape(m, len(self._body)) - s.radius[self._body],
+            ],
+            axis=1,
+        )
+        return bound, np.concatenate([pair, local], axis=1)
+
+    def _local(self, batch: KinematicsBatch) -> np.ndarray:
+        """Centres (M, body keys, 3) of the body keys' spheres in their body joint's frame."""
+        rot, pos = batch.joint_rot[:, self._body_joint], batch.joint_pos[:, self._body_joint]
+        return np.einsum("mkba,mkb->mka", rot, batch.centres[:, self._body] - pos)
 
     def at(
         self,

@@ -6,6 +6,40 @@ from dataclasses import dataclass, field
 
 from blind_engine.robot.spheres import SphereCfg
 
+#: initialisations `TrajOpt.solve` knows by name
+INITS: tuple[str, ...] = ("straight", "sampled", "auto")
+
+
+@dataclass(frozen=True)
+class SamplingCfg:
+    """Settings of the sampled initial trajectory."""
+
+    #: CPU seconds (of the calling thread) RRT-Connect may search before the path counts as
+    #: not found, and the simplification may take
+    time_limit: float = 1.0
+    simplify_time: float = 0.3
+    #: longest edge RRT-Connect adds, rad (joint-space distance); 0: OMPL's default (a fifth of
+    #: the space's extent, ~2.6 rad for the Fetch's arm and torso)
+    max_edge: float = 0.0
+    #: states along an edge are checked at most this far apart in every joint, rad (m torso)
+    edge_step: float = 0.05
+    #: distance a sampled state keeps from the map and between links, metres (or, near an
+    #: endpoint, that endpoint's own): less than d_s, which TrajOpt then reaches, since d_s
+    #: narrows the dishwasher's passages for the sampler
+    clearance: float = 0.0
+    self_clearance: float = 0.0
+    #: seed of OMPL's samples for `TrajOpt.solve(init="sampled")` (restarts pass their own)
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if self.time_limit <= 0 or self.simplify_time < 0 or self.max_edge < 0:
+            raise ValueError(
+                f"need time_limit > 0, simplify_time >= 0 and max_edge >= 0, got "
+                f"{self.time_limit}, {self.simplify_time}, {self.max_edge}"
+            )
+        if self.edge_step <= 0 or self.seed < 1:
+            raise ValueError(f"need edge_step > 0 and seed >= 1, got {self.edge_step}, {self.seed}")
+
 
 @dataclass(frozen=True)
 class TrajOptCfg:
@@ -33,8 +67,10 @@ class TrajOptCfg:
     #: closest self-contact link pairs, one row each): the QP's fixed pattern
     map_rows: int = 6
     self_rows: int = 4
-    #: QP rows per segment and chosen link (its closest configurations and spheres)
-    rows_per_link: int = 1
+    #: QP rows per segment and chosen link (its closest configurations and spheres): from random
+    #: initialisations on the full-world Stove (8 variations x 4) 1, 2 and 3 rows solved 0.13-0.22,
+    #: 0.28 and 0.38 of the solves (0.31 with every configuration's rows, before the pattern)
+    rows_per_link: int = 3
     #: distances within this of their requirement (by the fields' lower bounds) are computed
     #: exactly, the others read from the fields' float32 tables, metres
     exact_band: float = 0.01
@@ -72,8 +108,23 @@ class TrajOptCfg:
     qp_tolerance: float = 1e-8
     #: how the robot's primitives are covered by spheres
     spheres: SphereCfg = field(default_factory=SphereCfg)
+    #: initialisation when a solve is given none: "straight" (the joint-space line), "sampled"
+    #: (a path of RRT-Connect on the map, laid onto the waypoints) or "auto" (the line unless it
+    #: violates a distance by more than auto_depth, then the sampled path)
+    init: str = "auto"
+    #: metres: on the 20 variations the straight line violates at most 0.04 (Box, observed) and
+    #: 0.15 (Box, full world), which TrajOpt resolves from the line, and 0.18-0.38 (Stove, through
+    #: the kitchen), where it ended at the penalty limit in 4 of 5 solves
+    auto_depth: float = 0.16
+    #: the sampled initialisation's planner
+    sampling: SamplingCfg = field(default_factory=SamplingCfg)
 
     def __post_init__(self) -> None:
+        if self.init not in INITS or self.auto_depth < 0:
+            raise ValueError(
+                f"init must be one of {INITS} and auto_depth >= 0, got {self.init!r}, "
+                f"{self.auto_depth}"
+            )
         if self.n_steps < 2 or not 0 <= self.substeps <= self.max_substeps:
             raise ValueError(
                 f"need n_steps >= 2, 0 <= substeps <= max_substeps; got {self.n_steps}, "

@@ -154,6 +154,24 @@ class TrajectoryConstraints:
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
+    def keeps_clear(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
+        """Whether each configuration (M, dof) keeps `clearance` from the map and
+        `self_clearance` between links, each relaxed to the start's and the goal's own distance
+        where that is closer (the constraints must be prepared for them), decided from the
+        fields' bounds and exactly only where they cannot decide."""
+        s = self.kinematics.spheres
+        batch = self.kinematics.evaluate(qs)
+        need = np.minimum(clearance, self._end_env.min(axis=0))
+        links = self._moving_links
+        hub = self.field.lower_bound(batch.link_centres[:, links]) - s.link_radius[links]
+        m, k = np.nonzero(hub[:, self._moving_link_of] < need)
+        ok = np.ones(len(qs), dtype=bool)
+        sphere = self._moving[k]
+        ok[m[~self.field.at_least(batch.centres[m, sphere], need[k] + s.radius[sphere])]] = False
+        need = np.minimum(self_clearance, self._self_end.min(axis=0))
+        ok[ok] = self.self_collision.keeps(_subset_batch(batch, ok), need)
+        return ok
+
     def _relaxed(
         self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray
     ) -> np.ndarray:
@@ -249,7 +267,7 @@ class TrajectoryConstraints:
         # self contacts count as held within self_tolerance: the spheres are conservative by
         # 1-4 cm, and the body fields' gradients jump at voxel faces
         allowance = max(c.self_tolerance - c.constraint_tol, 0.0)
-        worst = max(per_group[:, :-1].max(), step.max(), slf.max(initial=0.0) - allowance)
+        worst = max(per_link.max(), step.max(), slf.max(initial=0.0) - allowance)
         return Evaluation(
             batch,
             waypoints,
@@ -415,6 +433,11 @@ class TrajectoryConstraints:
             weight=np.zeros(0),
             support=coef != 0,
         )
+
+
+def _subset_batch(batch: KinematicsBatch, keep: np.ndarray) -> KinematicsBatch:
+    """The configurations of a batch selected by a mask."""
+    return KinematicsBatch(*(a[keep] for a in _fields(batch)))
 
 
 def _largest(values: np.ndarray, count: int) -> np.ndarray:

@@ -41,9 +41,10 @@ class GuidedTrajOpt(TrajOpt):
         start: np.ndarray,
         goal: np.ndarray,
         targets: Sequence[PoseTarget] = (),
-        init: np.ndarray | None = None,
+        init: np.ndarray | str | None = None,
     ) -> TrajOptResult:
-        """Optimise a trajectory that passes the targets where it can while staying safe."""
+        """Optimise a trajectory that passes the targets where it can while staying safe; `init`
+        as TrajOpt's, by default (with targets) through IK solutions of the targets (`seed`)."""
         for target in targets:
             if not 0 <= target.step <= self.cfg.n_steps:
                 raise ValueError(f"target step {target.step} is outside 0..{self.cfg.n_steps}")
@@ -51,13 +52,15 @@ class GuidedTrajOpt(TrajOpt):
         active = targets
         runs = []
         seeding = 0.0
+        budget = self.guidance.max_iterations or self.cfg.max_iterations
         while True:
             terms = (PoseTerm(self.frames, active, self.guidance),) if active else ()
             t0 = time.perf_counter()
             seed = init if init is not None or not active else self.seed(start, goal, active)
             seeding += time.perf_counter() - t0
-            runs.append(self._optimise(start, goal, seed, terms))
-            if runs[-1].success or not active:
+            runs.append(self._optimise(start, goal, seed, terms, budget))
+            budget -= runs[-1].iterations
+            if runs[-1].success or not active or budget <= 0:
                 break
             # targets that hold at a colliding result are kept; the others are dropped, and
             # if all hold, every target goes: collision avoidance wins over guidance
@@ -77,6 +80,7 @@ class GuidedTrajOpt(TrajOpt):
             profile=Profile(
                 *(sum(getattr(r.profile, f) for r in runs) for f in ("fk", "distance", "qp")),
                 sum(r.profile.other for r in runs) + seeding,
+                sum(r.profile.sampling for r in runs),
             ),
         )
 

@@ -50,7 +50,7 @@ class PoseTarget:
 
 @dataclass(frozen=True)
 class GuidanceCfg:
-    """How pose targets are weighted and when they count as met."""
+    """How pose targets are weighted, when they count as met, and how long a solve may take."""
 
     #: l1 weight of a target's largest position error (per metre) relative to the collision
     #: penalty; below 1 so that collision avoidance wins over an unreachable target
@@ -61,6 +61,13 @@ class GuidanceCfg:
     orientation_tol: float = 0.01
     #: the IK that seeds the trajectory through each target (from the straight line)
     seed_ik: IkCfg = field(default_factory=lambda: IkCfg(iterations=30, damping=0.05**2))
+    #: cap on SQP iterations of one solve with targets, over its target-dropping rounds, so
+    #: that a person does not wait on a candidate (BLIND's calls); 0: TrajOpt's max_iterations
+    max_iterations: int = 20
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 0:
+            raise ValueError(f"max_iterations must be >= 0, got {self.max_iterations}")
 
 
 class PoseTerm:

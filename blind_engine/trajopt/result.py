@@ -41,8 +41,10 @@ class Profile:
     distance: float
     #: QP assembly, PIQP set-up and solves
     qp: float
-    #: the rest (bookkeeping, pose terms)
+    #: the rest (bookkeeping, pose terms, IK seeds)
     other: float
+    #: the sampling-based planner of a sampled initial trajectory
+    sampling: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,3 +75,5 @@ class TrajOptResult:
     qp_solves: int
     #: time spent per part
     profile: Profile
+    #: where the optimisation started: "given", "straight" or "sampled" (see `TrajOpt.solve`)
+    init: str = "given"

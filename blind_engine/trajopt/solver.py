@@ -20,10 +20,11 @@ import numpy as np
 from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.frames import FrameKinematics
 from blind_engine.robot.geometry import RobotGeometry
-from blind_engine.trajopt.config import TrajOptCfg
+from blind_engine.trajopt.config import INITS, TrajOptCfg
 from blind_engine.trajopt.constraints import Evaluation, TrajectoryConstraints
 from blind_engine.trajopt.qp import PenaltyRows, TrajectoryQP, smoothness
 from blind_engine.trajopt.result import Profile, Stop, Stopwatch, TrajOptResult
+from blind_engine.trajopt.sampled import along_path, sampled_path
 
 
 class Term(Protocol):
@@ -98,10 +99,28 @@ class TrajOpt:
         }
 
     def solve(
-        self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None = None
+        self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | str | None = None
     ) -> TrajOptResult:
-        """Optimise from a straight joint-space line (or `init`, (T+1, dof)) to a trajectory."""
+        """Optimise a trajectory from start to goal. `init` is a trajectory (T+1, dof) or one of
+        `INITS`: "straight" (the joint-space line), "sampled" (`sampled_trajectory` with the
+        configured seed, or the line if it finds none) or "auto" (the line unless it violates a
+        distance by more than `cfg.auto_depth`, else sampled); default `cfg.init`."""
         return self._optimise(start, goal, init, ())
+
+    def sampled_trajectory(
+        self, start: np.ndarray, goal: np.ndarray, seed: int | None = None
+    ) -> np.ndarray | None:
+        """A collision-free initial trajectory (T+1, dof): RRT-Connect's simplified path on this
+        planner's map (`blind_engine.trajopt.sampled`), laid onto the waypoints within the step
+        bound; None if none was found in time. For restarts and for problems that want one;
+        `seed` (>= 1) picks OMPL's samples (default `cfg.sampling.seed`)."""
+        c = self.cfg
+        start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
+        self.constraints.prepare(start, goal)
+        path = sampled_path(self.constraints, start, goal, c.sampling, seed or c.sampling.seed)
+        if path is None:
+            return None
+        return within_step_bound(along_path(path, c.n_steps), c.max_step)
 
     def _measure(
         self, traj: np.ndarray, terms: Sequence[Term], mu: float, watch: Stopwatch
@@ -117,28 +136,52 @@ class TrajOpt:
         return smoothness(traj) + mu * (ev.collision_sum + ev.step_sum) + extra
 
     def _optimise(
-        self, start: np.ndarray, goal: np.ndarray, init: np.ndarray | None, terms: Sequence[Term]
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        init: np.ndarray | str | None,
+        terms: Sequence[Term],
+        max_iterations: int | None = None,
     ) -> TrajOptResult:
+        """Sequential convex optimisation from an initialisation, with extra terms, for at most
+        `max_iterations` linearisations (default `cfg.max_iterations`)."""
         c, robot = self.cfg, self.robot
+        limit = c.max_iterations if max_iterations is None else max_iterations
         t_begin = time.perf_counter()
         constraints = self.constraints
         watch = Stopwatch()
         qp_time = 0.0
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
-        constraints.prepare(start, goal)
-        if init is None:
-            traj = np.linspace(start, goal, c.n_steps + 1)
+        mu, trust = c.penalty_init, c.trust_init
+        kind = c.init if init is None else init
+        if isinstance(kind, str):
+            if kind not in INITS:
+                raise ValueError(f"init must be a trajectory or one of {INITS}, got {kind!r}")
+            traj = within_step_bound(np.linspace(start, goal, c.n_steps + 1), c.max_step)
         else:
-            traj = np.array(init, dtype=float)
+            traj = np.array(kind, dtype=float)
             if traj.shape != (c.n_steps + 1, robot.dof):
                 raise ValueError(
                     f"init must have shape {(c.n_steps + 1, robot.dof)}, got {traj.shape}"
                 )
             traj = np.clip(traj, robot.lower, robot.upper)
             traj[0], traj[-1] = start, goal
-        traj = within_step_bound(traj, c.max_step)
-        mu, trust = c.penalty_init, c.trust_init
-        ev, merit = self._measure(traj, terms, mu, watch)
+            traj, kind = within_step_bound(traj, c.max_step), "given"
+        constraints.prepare(start, goal)
+        ev, merit = None, 0.0
+        if kind in ("straight", "auto", "given"):
+            ev, merit = self._measure(traj, terms, mu, watch)
+        sampling = 0.0
+        if kind == "sampled" or (kind == "auto" and ev.worst > c.auto_depth):
+            t0 = time.perf_counter()
+            sampled = self.sampled_trajectory(start, goal)
+            sampling = time.perf_counter() - t0
+            kind = "straight" if sampled is None else "sampled"
+            if sampled is not None or ev is None:
+                traj = traj if sampled is None else sampled
+                ev, merit = self._measure(traj, terms, mu, watch)
+        elif kind == "auto":
+            kind = "straight"
         iterations = qp_solves = 0
         # the QP's pattern grows when a linearisation needs more rows per segment than it has
         qp, slots = None, (0, 0)
@@ -146,7 +189,7 @@ class TrajOpt:
         status, stop = "", Stop.CONVERGED
         while not status:
             converged = False
-            while not converged and iterations < c.max_iterations:
+            while not converged and iterations < limit:
                 iterations += 1
                 need = constraints.slots(ev)
                 grow = any(n > s for n, s in zip(need, slots, strict=True))
@@ -201,7 +244,7 @@ class TrajOpt:
                 stop = Stop.ITERATION_LIMIT
             elif stalled:
                 stop = Stop.CONVERGED
-            elif iterations >= c.max_iterations:
+            elif iterations >= limit:
                 stop = Stop.ITERATION_LIMIT
             elif mu * c.penalty_factor > c.penalty_max:
                 stop = Stop.PENALTY_LIMIT
@@ -213,7 +256,8 @@ class TrajOpt:
             status = f"{stop}, {verdict}"
         elapsed = time.perf_counter() - t_begin
         fk, distance = watch.fk, watch.distance
-        profile = Profile(fk, distance, qp_time, max(elapsed - fk - distance - qp_time, 0.0))
+        other = max(elapsed - fk - distance - qp_time - sampling, 0.0)
+        profile = Profile(fk, distance, qp_time, other, sampling)
         result = TrajOptResult(
             trajectory=traj,
             success=ev.worst <= c.constraint_tol,
@@ -227,6 +271,7 @@ class TrajOpt:
             cost=smoothness(traj),
             qp_solves=qp_solves,
             profile=profile,
+            init=kind,
         )
         return result
 
