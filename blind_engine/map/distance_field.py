@@ -15,12 +15,12 @@ field is 1-Lipschitz). Callers ask for the exact value only where it decides som
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
+from blind_engine.map._field import Field
 from blind_engine.map.occupancy import OCCUPIED, OccupancyGrid
 
 #: value of the field when the map holds no occupied voxel, metres (farther than any query cares)
@@ -64,7 +64,7 @@ class DistanceField:
         #: value and gradient at every voxel centre, float32 (voxels, 4); None if one kind only
         self._table = None
         if nearest is not None:
-            self._nearest = self.first_centre + nearest.reshape(3, -1).T * res
+            self._nearest = np.ascontiguousarray(self.first_centre + nearest.reshape(3, -1).T * res)
             centres = self.first_centre + np.indices(self.shape).reshape(3, -1).T * res
             self._table = _centre_table(centres, self._values_flat, self._nearest, res)
         #: lower bound of the distance at the border of the padded grid, metres
@@ -72,6 +72,7 @@ class DistanceField:
             self.padding = float(self.values.flat[0])
         else:
             self.padding = max(pad - 1, 0) * res
+        self._kernel = Field(*self.arrays())
 
     def query(
         self, points: np.ndarray, near: float = np.inf, refine: float | np.ndarray | None = None
@@ -87,33 +88,10 @@ class DistanceField:
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
         p = points.reshape(-1, 3)
-        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
-        gap = p - clamped
-        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
-        value = self.padding + outside
-        grad = gap / np.maximum(outside, 1e-300)[:, None]
-        if self._table is None:
-            return value.reshape(lead), grad.reshape((*lead, 3))
-        inside = outside == 0
-        flat, offset = self._nearest_centre(clamped)
-        bound = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
-        cheap = inside & (bound >= near)
-        exact = inside & ~cheap
-        if refine is None:
-            value = np.where(cheap, bound, value)
-            grad[cheap] = 0.0
-        else:
-            refine = np.broadcast_to(np.asarray(refine, dtype=float), lead).reshape(-1)
-            row = self._table[flat]
-            slope = row[:, 1:].astype(float)
-            table = inside & ~cheap & (bound >= refine)
-            estimate = row[:, 0] + np.einsum("ka,ka->k", slope, offset)
-            value = np.where(cheap, bound, np.where(table, estimate, value))
-            grad = np.where(inside[:, None], np.where(cheap[:, None], 0.0, slope), grad)
-            exact &= ~table
-        exact = np.flatnonzero(exact)
-        if len(exact):
-            value[exact], grad[exact] = self._exact(p[exact])
+        near = np.broadcast_to(np.asarray(near, dtype=float), lead).reshape(-1)
+        refine = near if refine is None else refine
+        refine = np.broadcast_to(np.asarray(refine, dtype=float), lead).reshape(-1)
+        value, grad = self._kernel.query(p, near, refine)
         return value.reshape(lead), grad.reshape((*lead, 3))
 
     def lower_bound(self, points: np.ndarray) -> np.ndarray:
@@ -131,29 +109,21 @@ class DistanceField:
         inside = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
         return np.where(outside > 0, self.padding + outside, inside).reshape(points.shape[:-1])
 
-    def at_least(self, points: np.ndarray, threshold: float | np.ndarray) -> np.ndarray:
-        """Whether the signed distance at points (..., 3) is at least `threshold` (a number or
-        one per point), computed exactly only where the nearest voxel centre's value cannot
-        decide (within half a voxel diagonal of it); outside the padded grid, by the lower
-        bound."""
-        points = np.asarray(points, dtype=float)
-        lead = points.shape[:-1]
-        p = points.reshape(-1, 3)
-        threshold = np.broadcast_to(np.asarray(threshold, dtype=float), lead).reshape(-1)
-        clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
-        gap = p - clamped
-        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
-        if self._table is None:
-            return (self.padding + outside >= threshold).reshape(lead)
-        flat, _ = self._nearest_centre(clamped)
-        centre = self._values_flat[flat]
-        slack = HALF_DIAGONAL * self.resolution
-        inside = outside == 0
-        out = np.where(inside, centre - slack >= threshold, self.padding + outside >= threshold)
-        unsure = np.flatnonzero(inside & ~out & (centre + slack >= threshold))
-        if len(unsure):
-            out[unsure] = self._exact(p[unsure])[0] >= threshold[unsure]
-        return out.reshape(lead)
+    def arrays(self) -> tuple:
+        """The field for compiled code: centre values (n,), nearest centres of the other kind
+        (n, 3) and the table (n, 4) (both empty if one kind only), first and last centre, shape,
+        voxel size, padding."""
+        mixed = self._nearest is not None
+        return (
+            self._values_flat,
+            self._nearest if mixed else np.zeros((0, 3)),
+            self._table if mixed else np.zeros((0, 4), dtype=np.float32),
+            self.first_centre,
+            self._upper,
+            np.array(self.shape),
+            self.resolution,
+            self.padding,
+        )
 
     def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):
@@ -167,41 +137,6 @@ class DistanceField:
         u = np.rint((p - self.first_centre) / self.resolution)
         np.clip(u, 0, np.array(self.shape) - 1, out=u)
         return u.astype(np.int64) @ self._strides, p - self.first_centre - u * self.resolution
-
-    def _exact(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance and gradient at points (k, 3) inside the padded grid.
-
-        The candidates are, for each of the 8 voxel centres around a point, the voxel box
-        nearest to that centre of the kind the point is not in (or that voxel itself when it is
-        of that kind); the value is the distance to the closest candidate. It is the exact
-        distance to the union of voxel boxes whenever the point's nearest box is among the
-        candidates, and its gradient is exact; trilinear interpolation of the same values
-        overestimates clearance next to edges and corners by up to half a voxel.
-        """
-        n = np.array(self.shape)
-        res, h = self.resolution, 0.5 * self.resolution
-        u = (p - self.first_centre) / res
-        own = np.minimum(np.maximum(np.rint(u).astype(np.int64), 0), n - 1)
-        inside = self._values_flat[own @ self._strides] < 0
-        base = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), np.maximum(n - 2, 0))
-        flat_base = base @ self._strides
-        best = np.full(len(p), np.inf)
-        closest = np.zeros_like(p)
-        for corner in itertools.product((0, 1), repeat=3):
-            flat = flat_base + int(np.dot(corner, self._strides))
-            same = (self._values_flat[flat] < 0) == inside
-            own_centre = self.first_centre + (base + corner) * res
-            centre = np.where(same[:, None], self._nearest[flat], own_centre)
-            point = np.minimum(np.maximum(p, centre - h), centre + h)
-            gap = p - point
-            d = np.einsum("ka,ka->k", gap, gap)
-            better = d < best
-            best[better] = d[better]
-            closest[better] = point[better]
-        dist = np.sqrt(best)
-        direction = (p - closest) / np.maximum(dist, 1e-12)[:, None]
-        sign = np.where(inside, -1.0, 1.0)
-        return sign * dist, sign[:, None] * direction
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) at points (..., 3)."""
@@ -246,8 +181,7 @@ def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.nda
 
 class FieldStack:
     """Several distance fields of one voxel size answered in one call, each point naming its
-    field: the per-call cost of numpy, not the points, dominates small queries (a sampler's
-    validity check asks for a few configurations at a time)."""
+    field: the per-call cost of numpy, not the points, dominates small queries."""
 
     def __init__(self, fields: list[DistanceField]) -> None:
         if len({f.resolution for f in fields}) > 1:
@@ -279,17 +213,3 @@ class FieldStack:
         centre, outside = self._centre(points, field)
         inside = centre - HALF_DIAGONAL * self.resolution
         return np.where(outside > 0, self._padding[field] + outside, inside)
-
-    def at_least(self, points: np.ndarray, field: np.ndarray, threshold: np.ndarray) -> np.ndarray:
-        """Whether the distance at points (k, 3) in fields (k,) is at least threshold (k,), as
-        `DistanceField.at_least` decides it."""
-        centre, outside = self._centre(points, field)
-        slack = HALF_DIAGONAL * self.resolution
-        inside = outside == 0
-        padded = self._padding[field] + outside
-        out = np.where(inside, centre - slack >= threshold, padded >= threshold)
-        unsure = np.flatnonzero(inside & ~out & (centre + slack >= threshold))
-        for f in np.unique(field[unsure]):
-            mine = unsure[field[unsure] == f]
-            out[mine] = self.fields[f]._exact(points[mine])[0] >= threshold[mine]
-        return out

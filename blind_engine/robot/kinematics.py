@@ -50,25 +50,22 @@ class SphereKinematics:
         self.joint_support = support
         self.support = support[self.spheres.joint]
         self._axes = _joint_axes(model, model.createData())
-        #: per joint: parent, placement rotation and translation, velocity index, axis, whether
-        #: prismatic, and the axis' cross-product matrix and its square (Rodrigues' formula)
-        self._chain = []
-        for j in range(1, model.njoints):
-            place, (axis, prismatic) = model.jointPlacements[j], self._axes[j]
+        #: the chain below the base, joint by joint (1..J-1): parent, placement rotation (3, 3) and
+        #: translation (3,), velocity index, axis (3,), whether prismatic
+        joints = range(1, model.njoints)
+        self.chain = (
+            np.array([model.parents[j] for j in joints], dtype=np.int64),
+            np.array([model.jointPlacements[j].rotation for j in joints]).reshape(-1, 3, 3),
+            np.array([model.jointPlacements[j].translation for j in joints]).reshape(-1, 3),
+            np.array([model.joints[j].idx_v for j in joints], dtype=np.int64),
+            np.array([self._axes[j][0] for j in joints]).reshape(-1, 3),
+            np.array([self._axes[j][1] for j in joints], dtype=bool),
+        )
+        #: each axis' cross-product matrix and its square (Rodrigues' formula)
+        self._skew = []
+        for axis in self.chain[4]:
             k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            self._chain.append(
-                (
-                    j,
-                    model.parents[j],
-                    np.array(place.rotation),
-                    np.array(place.translation),
-                    model.joints[j].idx_v,
-                    axis,
-                    prismatic,
-                    k,
-                    k @ k,
-                )
-            )
+            self._skew.append((k, k @ k))
 
     def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
         """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
@@ -85,7 +82,9 @@ class SphereKinematics:
         rot[:, 0], pos[:, 0] = np.eye(3), 0.0
         jv = np.zeros((m, 3, model.nv))
         jw = np.zeros((m, 3, model.nv))
-        for j, parent, place_rot, place_pos, iv, axis, prismatic, k, kk in self._chain:
+        for j, (parent, place_rot, place_pos, iv, axis, prismatic, (k, kk)) in enumerate(
+            zip(*self.chain, self._skew, strict=True), start=1
+        ):
             base_rot = rot[:, parent] @ place_rot
             pos[:, j] = pos[:, parent] + rot[:, parent] @ place_pos
             world_axis = base_rot @ axis

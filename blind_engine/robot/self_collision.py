@@ -135,20 +135,11 @@ class SelfCollision:
             refine = refine + moved[segment, key]
         return self.at(batch, segment, key, refine), self.at(batch, segment + 1, key, refine)
 
-    def keeps(self, batch: KinematicsBatch, need: np.ndarray) -> np.ndarray:
-        """Whether each configuration of a batch keeps every contact at least `need` (one per
-        key) apart, the body fields' distances computed exactly only where their bounds cannot
-        decide."""
-        s = self.kinematics.spheres
-        i, j = self._pairs[:, 0], self._pairs[:, 1]
-        gap = _norm(batch.centres[:, i] - batch.centres[:, j]) - s.radius[i] - s.radius[j]
-        ok = np.all(gap >= need[: len(self._pairs)], axis=1)
-        local = self._local(batch)
-        m = len(batch.centres)
-        threshold = np.tile(need[len(self._pairs) :] + s.radius[self._body], m)
-        field = np.tile(self._body_field, m)
-        clear = self._stack.at_least(local.reshape(-1, 3), field, threshold)
-        return ok & clear.reshape(m, len(self._body)).all(axis=1)
+    def arrays(self) -> tuple:
+        """The model for compiled code: sphere pairs (P, 2); per body key its sphere, body joint
+        and field (B,) each; the body fields' `DistanceField.arrays`."""
+        fields = [f[1].arrays() for f in self._fields]
+        return self._pairs, self._body, self._body_joint, self._body_field, fields
 
     def _bounds(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds (M, keys) of every contact's distance at every configuration of a batch

@@ -20,7 +20,7 @@ class SamplingCfg:
     simplify_time: float = 0.3
     #: longest edge RRT-Connect adds, rad (joint-space distance); 0: OMPL's default (a fifth of
     #: the space's extent, ~2.6 rad for the Fetch's arm and torso)
-    max_edge: float = 0.0
+    max_edge: float = 1.0
     #: states along an edge are checked at most this far apart in every joint, rad (m torso)
     edge_step: float = 0.05
     #: distance a sampled state keeps from the map and between links, metres (or, near an
@@ -96,8 +96,11 @@ class TrajOptCfg:
     penalty_max: float = 1e4
     #: cap on linearisations (SQP iterations) over all penalty rounds
     max_iterations: int = 60
-    #: a linearisation has converged when the model improves the merit by less than this
+    #: a linearisation has converged when the model improves the merit by less than this, or by
+    #: less than min_improvement_frac of it (from a sampled Stove path, feasible after 4 of 14
+    #: iterations, the last 10 gained 2.7% of the cost, most of their steps rejected)
     min_improvement: float = 1e-5
+    min_improvement_frac: float = 1e-3
     #: with constraints holding, the penalty grows for unmet terms (pose targets) only while
     #: their error falls by this fraction per round
     min_term_progress: float = 0.1

@@ -33,6 +33,7 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.kinematics import KinematicsBatch
 from blind_engine.robot.self_collision import SelfContacts
+from blind_engine.trajopt._clearance import Clearance
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
 from blind_engine.trajopt.result import Stopwatch
@@ -91,6 +92,21 @@ class TrajectoryConstraints:
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
         self._pair_groups = int(self.self_collision.key_group.max(initial=0)) + 1
+        s = self.kinematics.spheres
+        pairs, body, body_joint, body_field, fields = self.self_collision.arrays()
+        self._clearance = Clearance(
+            *self.kinematics.chain,
+            s.joint,
+            s.local,
+            s.radius,
+            self._moving,
+            pairs,
+            body,
+            body_joint,
+            body_field,
+            fields,
+            field.arrays(),
+        )
 
     def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Segment and interpolation weight (M,) of the checked configurations, in order along the
@@ -157,20 +173,12 @@ class TrajectoryConstraints:
     def keeps_clear(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
         """Whether each configuration (M, dof) keeps `clearance` from the map and
         `self_clearance` between links, each relaxed to the start's and the goal's own distance
-        where that is closer (the constraints must be prepared for them), decided from the
-        fields' bounds and exactly only where they cannot decide."""
-        s = self.kinematics.spheres
-        batch = self.kinematics.evaluate(qs)
-        need = np.minimum(clearance, self._end_env.min(axis=0))
-        links = self._moving_links
-        hub = self.field.lower_bound(batch.link_centres[:, links]) - s.link_radius[links]
-        m, k = np.nonzero(hub[:, self._moving_link_of] < need)
-        ok = np.ones(len(qs), dtype=bool)
-        sphere = self._moving[k]
-        ok[m[~self.field.at_least(batch.centres[m, sphere], need[k] + s.radius[sphere])]] = False
-        need = np.minimum(self_clearance, self._self_end.min(axis=0))
-        ok[ok] = self.self_collision.keeps(_subset_batch(batch, ok), need)
-        return ok
+        where that is closer (the constraints must be prepared for them): decided by the
+        compiled kernel (`_clearance.cpp`) as the fields decide, from the nearest voxel centre's
+        value unless it lies within half a voxel diagonal of the threshold, then exactly."""
+        need_map = np.minimum(clearance, self._end_env.min(axis=0))
+        need_self = np.minimum(self_clearance, self._self_end.min(axis=0))
+        return self._clearance.keeps(np.atleast_2d(qs), need_map, need_self)
 
     def _relaxed(
         self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray
@@ -433,11 +441,6 @@ class TrajectoryConstraints:
             weight=np.zeros(0),
             support=coef != 0,
         )
-
-
-def _subset_batch(batch: KinematicsBatch, keep: np.ndarray) -> KinematicsBatch:
-    """The configurations of a batch selected by a mask."""
-    return KinematicsBatch(*(a[keep] for a in _fields(batch)))
 
 
 def _largest(values: np.ndarray, count: int) -> np.ndarray:

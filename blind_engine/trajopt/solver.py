@@ -214,7 +214,7 @@ class TrajOpt:
                         converged, stop = True, Stop.QP_FAILED
                         status = f"{stop} ({sol.status})"
                         break
-                    if model_gain < c.min_improvement:
+                    if model_gain < max(c.min_improvement, c.min_improvement_frac * merit):
                         converged = True
                         break
                     new_ev, new_merit = self._measure(sol.trajectory, terms, mu, watch)

@@ -1,0 +1,21 @@
+"""The compiled kernels: distance-field queries and the sampler's clearance check; the rest of the
+package is in pyproject.toml."""
+
+from pybind11.setup_helpers import Pybind11Extension
+from setuptools import setup
+
+setup(
+    ext_modules=[
+        Pybind11Extension(
+            name,
+            [source],
+            depends=["blind_engine/map/field.hpp"],
+            cxx_std=17,
+            extra_compile_args=["-O3"],
+        )
+        for name, source in (
+            ("blind_engine.map._field", "blind_engine/map/_field.cpp"),
+            ("blind_engine.trajopt._clearance", "blind_engine/trajopt/_clearance.cpp"),
+        )
+    ]
+)
