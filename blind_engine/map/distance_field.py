@@ -88,8 +88,8 @@ class DistanceField:
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
         p = points.reshape(-1, 3)
-        near = np.broadcast_to(np.asarray(near, dtype=float), lead).reshape(-1)
         refine = near if refine is None else refine
+        near = np.broadcast_to(np.asarray(near, dtype=float), lead).reshape(-1)
         refine = np.broadcast_to(np.asarray(refine, dtype=float), lead).reshape(-1)
         value, grad = self._kernel.query(p, near, refine)
         return value.reshape(lead), grad.reshape((*lead, 3))

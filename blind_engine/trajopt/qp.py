@@ -180,7 +180,9 @@ class TrajectoryQP:
             )
         )
         if not all(same):
-            raise ValueError("the rows' waypoints, slacks, signs or support differ from the QP's")
+            raise ValueError(
+                "the rows' waypoints, slacks, signs or support differ from the QP's pattern"
+            )
         dof = self.dof
         coef = np.concatenate([g.coef for g in groups]).reshape(-1, 2, dof).astype(float)
         lower = np.concatenate([g.lower for g in groups]).astype(float)

@@ -62,7 +62,7 @@ def within_step_bound(trajectory: np.ndarray, max_step: float) -> np.ndarray:
     in proportion to it (the step bounds are hard rows of every QP, which the trajectory the
     trust region surrounds must meet). ValueError if the endpoints are too far apart."""
     steps = np.diff(trajectory, axis=0)
-    if np.abs(steps).max(initial=0.0) <= max_step:
+    if np.abs(steps).max(initial=0.0) <= max_step + 1e-9:
         return trajectory
     total = steps.sum(axis=0)
     if np.any(np.abs(total) > len(steps) * max_step):

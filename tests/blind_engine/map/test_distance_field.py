@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pytest
 
-from blind_engine.map.distance_field import FAR, HALF_DIAGONAL, DistanceField
+from blind_engine.map.distance_field import FAR, HALF_DIAGONAL, DistanceField, FieldStack
 from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 RES = 0.025
@@ -142,3 +142,17 @@ def test_refinement_is_exact_below_its_threshold_and_tabled_above() -> None:
     tabled = value == table
     assert np.all(tabled | (value == exact))
     assert np.mean(tabled[~below]) > 0.5
+
+
+def test_a_stack_of_fields_answers_as_each_field() -> None:
+    rng = np.random.default_rng(8)
+    grids = [speckled_grid(rng), speckled_grid(rng)]
+    fields = [DistanceField(g) for g in grids]
+    stack = FieldStack(fields)
+    points = grids[0].origin + rng.uniform(-0.4, 1.4, (3000, 3))
+    which = rng.integers(0, 2, len(points))
+    expected = np.where(which == 0, fields[0].lower_bound(points), fields[1].lower_bound(points))
+    np.testing.assert_array_equal(stack.lower_bound(points, which), expected)
+    exact = np.where(which == 0, fields[0].distance(points), fields[1].distance(points))
+    assert np.all(expected <= exact + 1e-9)
+    assert np.all(expected >= exact - 2 * HALF_DIAGONAL * RES - 1e-9)

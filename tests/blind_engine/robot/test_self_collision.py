@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from blind_engine.robot.kinematics import SphereKinematics
-from blind_engine.robot.self_collision import SelfCollision
+from blind_engine.robot.self_collision import SelfCollision, SelfContacts
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import TUCK, planning_spec
 from sim_scenes.scene import custom_scene
@@ -49,3 +49,27 @@ def test_rows_match_finite_differences(model: SelfCollision) -> None:
         # distances are smooth except at ties between nearest boxes of the body fields
         assert np.median(np.abs(fd - rows[:, d])) < 1e-5
         assert np.mean(np.abs(fd - rows[:, d]) < 1e-4) > 0.95
+
+
+def test_segment_bound_is_below_every_distance_along_the_segment(model: SelfCollision) -> None:
+    """The Lipschitz bound (f_a + f_b - |r_b - r_a|) / 2 of each swept key never exceeds the
+    contact's distance at configurations between the two ends (small steps: the relative
+    position moves along a nearly straight chord)."""
+    kin = model.kinematics
+    robot = kin.robot
+    rng = np.random.default_rng(1)
+    ends = rng.uniform(robot.lower, robot.upper, (60, robot.dof))
+    qs = np.stack([ends, ends + rng.normal(0.0, 0.04, ends.shape)], axis=1).reshape(-1, robot.dof)
+    batch = kin.evaluate(qs)
+    a, b = model.sweep(batch, 0.05)
+    first = a.config % 2 == 0  # the segments between each pair of ends
+    a, b = (
+        SelfContacts(*(getattr(x, f)[first] for f in SelfContacts.__dataclass_fields__))
+        for x in (a, b)
+    )
+    assert len(a.key) > 50
+    bound = 0.5 * (a.value + b.value - np.linalg.norm(b.relative - a.relative, axis=1))
+    for s in np.linspace(0.1, 0.9, 9):
+        middle = qs[a.config] + s * (qs[b.config] - qs[a.config])
+        inner = model.at(kin.evaluate(middle), np.arange(len(a.key)), a.key)
+        assert np.all(bound <= inner.value + 1e-3)

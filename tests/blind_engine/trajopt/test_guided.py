@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from blind_engine.map.distance_field import DistanceField
 from blind_engine.trajopt.guided import GuidedTrajOpt
-from blind_engine.trajopt.poses import PoseTarget
+from blind_engine.trajopt.poses import GuidanceCfg, PoseTarget
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
 from tests.blind_engine import walls
@@ -71,3 +73,20 @@ def test_target_outside_the_trajectory_is_rejected(planner: GuidedTrajOpt) -> No
         planner.solve(walls.START, walls.GOAL, [PoseTarget(99, np.zeros(3))])
     with pytest.raises(ValueError, match="rotation must be"):
         PoseTarget(3, np.zeros(3), rotation=np.ones((3, 3)))
+
+
+def test_iterations_are_capped_over_every_round(
+    planner: GuidedTrajOpt, reference: np.ndarray
+) -> None:
+    targets = targets_along(planner, reference)
+    targets[2] = PoseTarget(20, walls.WALL_CENTRE + np.array([0.0, 0.0, 0.05]))  # inside the wall
+    capped = GuidedTrajOpt(
+        planning_geometry(head=(0.0, 0.6)),
+        planner.field,
+        planner.cfg,
+        dataclasses.replace(planner.guidance, max_iterations=3),
+    )
+    result = capped.solve(walls.START, walls.GOAL, targets)
+    assert result.iterations <= 3
+    with pytest.raises(ValueError, match="max_iterations must be >= 0"):
+        GuidanceCfg(max_iterations=-1)

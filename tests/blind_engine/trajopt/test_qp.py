@@ -54,3 +54,80 @@ def test_rows_on_a_fixed_endpoint_and_the_trust_region_hold() -> None:
     box = np.full((T - 1, DOF), 0.05)
     tight = qp.solve(-box, box)
     assert np.abs(tight.trajectory[1:-1]).max() <= 0.05 + 1e-6
+
+
+def step_rows(max_step: float, hard: bool, weight: float = 0.0) -> PenaltyRows:
+    """|q_{t+1} - q_t| <= max_step per joint: hard two-sided rows, or the former pair of
+    one-sided rows sharing one l1 slack per step."""
+    t = np.repeat(np.arange(T), DOF)
+    eye = np.tile(np.eye(DOF), (T, 1))
+    coef = np.stack([-eye, eye], axis=1)
+    n = T * DOF
+    if hard:
+        return PenaltyRows(
+            np.stack([t, t + 1], 1),
+            coef,
+            np.full(n, -max_step),
+            np.full(n, max_step),
+            np.full(n, -1),
+            np.ones(n),
+            np.zeros(0),
+            support=coef != 0,
+        )
+    both = np.concatenate
+    return PenaltyRows(
+        both([np.stack([t, t + 1], 1)] * 2),
+        both([coef, coef]),
+        both([np.full(n, -np.inf), np.full(n, -max_step)]),
+        both([np.full(n, max_step), np.full(n, np.inf)]),
+        both([t, t]),
+        both([-np.ones(n), np.ones(n)]),
+        np.full(T, weight),
+    )
+
+
+def test_hard_step_rows_keep_the_feasible_set_of_the_penalised_ones() -> None:
+    """A row pulling q_5 far from the line: with the step bounds as hard rows the solution is
+    the one the old l1 rows gave with a prohibitive weight, and no step exceeds the bound."""
+    coef = np.zeros((2, DOF))
+    coef[0, 0] = 1.0
+    pull = one_row((5, -1), coef, 1.5, 1e3)
+    hard = TrajectoryQP(START, GOAL, T, [pull, step_rows(0.25, hard=True)]).solve(-WIDE, WIDE)
+    soft = TrajectoryQP(START, GOAL, T, [pull, step_rows(0.25, False, 1e5)]).solve(-WIDE, WIDE)
+    np.testing.assert_allclose(hard.trajectory, soft.trajectory, atol=1e-5)
+    assert np.abs(np.diff(hard.trajectory, axis=0)).max() <= 0.25 + 1e-6
+    assert hard.trajectory[5, 0] == pytest.approx(1.25, abs=1e-5)  # five steps of 0.25 at most
+
+
+def test_update_solves_as_a_fresh_qp_and_a_new_pattern_is_refused() -> None:
+    coef = np.zeros((2, DOF))
+    coef[0, 1], coef[1, 1] = 1.0, 1.0  # q_3[1] + q_4[1] >= lower
+    first, second = one_row((3, 4), coef, 0.5, 1e3), one_row((3, 4), 2 * coef, -0.4, 1e2)
+    qp = TrajectoryQP(START, GOAL, T, [first])
+    qp.solve(-WIDE, WIDE)
+    qp.update([second])
+    updated = qp.solve(-WIDE, WIDE)
+    fresh = TrajectoryQP(START, GOAL, T, [second]).solve(-WIDE, WIDE)
+    np.testing.assert_allclose(updated.trajectory, fresh.trajectory, atol=1e-7)
+    assert updated.model_merit == pytest.approx(fresh.model_merit, rel=1e-7)
+    with pytest.raises(ValueError, match="pattern"):
+        qp.update([one_row((2, 4), coef, 0.5, 1e3)])
+
+
+def test_a_row_without_finite_bounds_is_disabled() -> None:
+    coef = np.zeros((2, DOF))
+    coef[0, 0] = 1.0
+    free = PenaltyRows(
+        np.array([[5, -1]]),
+        coef[None],
+        np.array([-np.inf]),
+        np.array([np.inf]),
+        np.array([0]),
+        np.array([1.0]),
+        np.array([1e3]),
+    )
+    qp = TrajectoryQP(START, GOAL, T, [free])
+    qp.solve(-WIDE, WIDE)
+    qp.update([free])  # PIQP 0.7 zeroes such rows itself and then solved updates wrongly
+    solution = qp.solve(-WIDE, WIDE)
+    np.testing.assert_allclose(solution.trajectory, np.linspace(START, GOAL, T + 1), atol=1e-6)
