@@ -1,5 +1,5 @@
-"""The compiled kernels: distance-field queries and the sampler's clearance check; the rest of the
-package is in pyproject.toml."""
+"""The compiled kernels: distance-field queries, batched kinematics and the sampler's clearance
+check; the rest of the package is in pyproject.toml."""
 
 from pybind11.setup_helpers import Pybind11Extension
 from setuptools import setup
@@ -9,12 +9,13 @@ setup(
         Pybind11Extension(
             name,
             [source],
-            depends=["blind_engine/map/field.hpp"],
+            depends=["blind_engine/map/field.hpp", "blind_engine/robot/chain.hpp"],
             cxx_std=17,
             extra_compile_args=["-O3"],
         )
         for name, source in (
             ("blind_engine.map._field", "blind_engine/map/_field.cpp"),
+            ("blind_engine.robot._kinematics", "blind_engine/robot/_kinematics.cpp"),
             ("blind_engine.trajopt._clearance", "blind_engine/trajopt/_clearance.cpp"),
         )
     ]

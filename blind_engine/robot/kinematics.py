@@ -1,7 +1,7 @@
 """Batched kinematics of the planning group: sphere centres and their Jacobians, all at once.
 
-The kinematic chain is replayed in numpy from pinocchio's joint placements and axes for all
-waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
+The kinematic chain is replayed in compiled code from pinocchio's joint placements and axes for
+all waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
 Jacobians follow from it without a loop over waypoints (frame poses and the end effector's
 Jacobian at a few waypoints come from pinocchio, `blind_engine.robot.frames`).
 """
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from blind_engine.robot._kinematics import Chain
 from blind_engine.robot.spec import RobotSpec
 from blind_engine.robot.spheres import SphereCfg, cover_robot
 
@@ -61,47 +62,20 @@ class SphereKinematics:
             np.array([self._axes[j][0] for j in joints]).reshape(-1, 3),
             np.array([self._axes[j][1] for j in joints], dtype=bool),
         )
-        #: each axis' cross-product matrix and its square (Rodrigues' formula)
-        self._skew = []
-        for axis in self.chain[4]:
-            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            self._skew.append((k, k @ k))
+        self._kernel = Chain(*self.chain)
+        spheres = self.spheres
+        self._points = (spheres.joint, spheres.local, spheres.link_joint, spheres.link_local)
 
     def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
         """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
 
-        The chain is replayed in numpy from pinocchio's joint placements and axes: reading
-        pinocchio's per-joint placements from Python costs ~25 us a configuration, far more than
-        the kinematics; tests check the result against `pin.computeJointJacobians`.
+        The chain is replayed in compiled code (`_kinematics.cpp`, `chain.hpp`) from pinocchio's
+        joint placements and axes: reading pinocchio's per-joint placements from Python costs
+        ~25 us a configuration, and numpy's passes ~1-3 ms a trajectory; tests check the result
+        against `pin.computeJointJacobians`.
         """
-        model = self.robot.model
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        m, nj = len(qs), model.njoints
-        rot = np.empty((m, nj, 3, 3))
-        pos = np.empty((m, nj, 3))
-        rot[:, 0], pos[:, 0] = np.eye(3), 0.0
-        jv = np.zeros((m, 3, model.nv))
-        jw = np.zeros((m, 3, model.nv))
-        for j, (parent, place_rot, place_pos, iv, axis, prismatic, (k, kk)) in enumerate(
-            zip(*self.chain, self._skew, strict=True), start=1
-        ):
-            base_rot = rot[:, parent] @ place_rot
-            pos[:, j] = pos[:, parent] + rot[:, parent] @ place_pos
-            world_axis = base_rot @ axis
-            if prismatic:
-                rot[:, j] = base_rot
-                pos[:, j] += world_axis * qs[:, iv, None]
-                jv[:, :, iv] = world_axis
-            else:
-                angle = qs[:, iv, None, None]
-                rot[:, j] = base_rot @ (np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * kk)
-                jv[:, :, iv] = _cross(pos[:, j], world_axis)
-                jw[:, :, iv] = world_axis
-        s = self.spheres
-        centres = np.einsum("msab,sb->msa", rot[:, s.joint], s.local) + pos[:, s.joint]
-        j = s.link_joint
-        links = np.einsum("mlab,lb->mla", rot[:, j], s.link_local) + pos[:, j]
-        return KinematicsBatch(centres, links, rot, pos, jv, jw)
+        return KinematicsBatch(*self._kernel.evaluate(qs, *self._points))
 
     def normal_rows(
         self, batch: KinematicsBatch, config: np.ndarray, sphere: np.ndarray, normal: np.ndarray

@@ -11,9 +11,11 @@
 #include <vector>
 
 #include "../map/field.hpp"
+#include "../robot/chain.hpp"
 
 namespace {
 
+using blind::Chain;
 using blind::Doubles;
 using blind::Field;
 using blind::Ints;
@@ -26,53 +28,15 @@ Field field_of(const py::tuple& f) {
                f[7].cast<double>());
 }
 
-struct Joint {
-  long long parent, index;
-  double rot[9], pos[3], axis[3], k[9], kk[9];
-  bool prismatic;
-};
-
-void matmul(const double* a, const double* b, double* out) {
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c)
-      out[3 * r + c] = a[3 * r] * b[c] + a[3 * r + 1] * b[3 + c] + a[3 * r + 2] * b[6 + c];
-}
-
-void matvec(const double* a, const double* v, double* out) {
-  for (int r = 0; r < 3; ++r) out[r] = a[3 * r] * v[0] + a[3 * r + 1] * v[1] + a[3 * r + 2] * v[2];
-}
-
 class Clearance {
  public:
   Clearance(Ints parents, Doubles rots, Doubles positions, Ints indices, Doubles axes,
             py::array_t<bool> prismatic, Ints sphere_joint, Doubles sphere_local, Doubles radius,
             Ints moving, Ints pairs, Ints body, Ints body_joint, Ints body_field, py::list fields,
             py::tuple map)
-      : sphere_joint_(sphere_joint), sphere_local_(sphere_local), radius_(radius),
-        moving_(moving), pairs_(pairs), body_(body), body_joint_(body_joint),
-        body_field_(body_field), map_(field_of(map)) {
-    auto p = parents.unchecked<1>();
-    auto r = rots.unchecked<3>();
-    auto t = positions.unchecked<2>();
-    auto iv = indices.unchecked<1>();
-    auto ax = axes.unchecked<2>();
-    auto pr = prismatic.unchecked<1>();
-    for (py::ssize_t j = 0; j < p.shape(0); ++j) {
-      Joint joint{};
-      joint.parent = p(j);
-      joint.index = iv(j);
-      joint.prismatic = pr(j);
-      for (int a = 0; a < 3; ++a) {
-        joint.pos[a] = t(j, a);
-        joint.axis[a] = ax(j, a);
-        for (int b = 0; b < 3; ++b) joint.rot[3 * a + b] = r(j, a, b);
-      }
-      const double* w = joint.axis;
-      double k[9] = {0, -w[2], w[1], w[2], 0, -w[0], -w[1], w[0], 0};
-      std::copy(k, k + 9, joint.k);
-      matmul(k, k, joint.kk);
-      chain_.push_back(joint);
-    }
+      : chain_(parents, rots, positions, indices, axes, prismatic), sphere_joint_(sphere_joint),
+        sphere_local_(sphere_local), radius_(radius), moving_(moving), pairs_(pairs), body_(body),
+        body_joint_(body_joint), body_field_(body_field), map_(field_of(map)) {
     for (auto item : fields) fields_.push_back(field_of(item.cast<py::tuple>()));
   }
 
@@ -82,46 +46,16 @@ class Clearance {
     auto q = qs.unchecked<2>();
     const double* nm = need_map.data();
     const double* ns = need_self.data();
-    const py::ssize_t m = q.shape(0), joints = static_cast<py::ssize_t>(chain_.size()) + 1;
+    const py::ssize_t m = q.shape(0), joints = static_cast<py::ssize_t>(chain_.joints());
     const py::ssize_t spheres = radius_.size();
     py::array_t<bool> out(m);
     auto ok = out.mutable_unchecked<1>();
     std::vector<double> rot(9 * joints), pos(3 * joints), centres(3 * spheres);
-    const long long* sj = sphere_joint_.data();
-    const double* local = sphere_local_.data();
     const double* radius = radius_.data();
     for (py::ssize_t i = 0; i < m; ++i) {
-      // forward kinematics: joint 0 is the base, at the origin
-      std::fill(rot.begin(), rot.begin() + 9, 0.0);
-      rot[0] = rot[4] = rot[8] = 1.0;
-      pos[0] = pos[1] = pos[2] = 0.0;
-      for (std::size_t c = 0; c < chain_.size(); ++c) {
-        const Joint& jt = chain_[c];
-        const double* pr = &rot[9 * jt.parent];
-        double base[9], shift[3];
-        matmul(pr, jt.rot, base);
-        matvec(pr, jt.pos, shift);
-        double* rj = &rot[9 * (c + 1)];
-        double* pj = &pos[3 * (c + 1)];
-        const double angle = q(i, jt.index);
-        for (int a = 0; a < 3; ++a) pj[a] = pos[3 * jt.parent + a] + shift[a];
-        if (jt.prismatic) {
-          double axis[3];
-          matvec(base, jt.axis, axis);
-          std::copy(base, base + 9, rj);
-          for (int a = 0; a < 3; ++a) pj[a] += axis[a] * angle;
-        } else {
-          double turn[9];
-          const double s = std::sin(angle), co = 1.0 - std::cos(angle);
-          for (int e = 0; e < 9; ++e) turn[e] = (e % 4 == 0 ? 1.0 : 0.0) + s * jt.k[e] + co * jt.kk[e];
-          matmul(base, turn, rj);
-        }
-      }
-      for (py::ssize_t s = 0; s < spheres; ++s) {
-        double c[3];
-        matvec(&rot[9 * sj[s]], local + 3 * s, c);
-        for (int a = 0; a < 3; ++a) centres[3 * s + a] = c[a] + pos[3 * sj[s] + a];
-      }
+      chain_.forward(q.data(i, 0), rot.data(), pos.data());
+      Chain::place(rot.data(), pos.data(), sphere_joint_.data(), sphere_local_.data(), spheres,
+                   centres.data());
       ok(i) = clear(centres.data(), rot.data(), pos.data(), radius, nm, ns);
     }
     return out;
@@ -158,7 +92,7 @@ class Clearance {
     return true;
   }
 
-  std::vector<Joint> chain_;
+  Chain chain_;
   Ints sphere_joint_;
   Doubles sphere_local_, radius_;
   Ints moving_, pairs_, body_, body_joint_, body_field_;
