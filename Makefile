@@ -5,7 +5,10 @@ BIN := $(VENV)/bin
 
 .PHONY: test demo lint chromium
 
-$(BIN)/blind: pyproject.toml
+# The compiled kernels are built in place by the editable install, so their sources count too.
+KERNELS := setup.py $(wildcard blind_engine/*/*.cpp blind_engine/*/*.hpp)
+
+$(BIN)/blind: pyproject.toml $(KERNELS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

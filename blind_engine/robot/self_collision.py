@@ -4,17 +4,22 @@ Links moved by at most one joint (base, fixed torso, and everything on the torso
 head) form the body. Covering their large primitives with spheres is coarse (the base cylinder
 alone would reach ~20 cm beyond itself), so each arm link is checked against a distance field of
 the body links it may touch, voxelised once in the body joint's frame. Arm-arm pairs are sphere
-pairs, culled with the links' bounding spheres. Body-body pairs are not checked: the torso lift
-only slides its links along the fixed torso.
+pairs. Body-body pairs are not checked: the torso lift only slides its links along the fixed
+torso.
+
+Each contact also reports the position of its first point relative to the second (`relative`, in
+the frame its distance is measured in), so that a planner can bound the distance between two
+configurations: the distance is 1-Lipschitz in that relative position.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg
+from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg, FieldStack
 from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
 from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.spheres import distance_outside
@@ -45,6 +50,10 @@ class SelfContacts:
     key: np.ndarray
     #: signed distance, metres (K,)
     value: np.ndarray
+    #: position of the first point relative to the second (sphere pairs: in world axes) or to
+    #: the body joint (body fields: in its frame), metres (K, 3), and that frame's axes (K, 3, 3)
+    relative: np.ndarray
+    axes: np.ndarray
     #: unit normal pointing from the second point towards the first (K, 3)
     normal: np.ndarray
     #: the two points (K, 3) and the joints that move each (K, dof)
@@ -74,83 +83,154 @@ class SelfCollision:
         groups = {}
         for (arm, joint), links in partners.items():
             groups.setdefault((joint, frozenset(links)), []).append(arm)
+        #: per body field: its joint, the field, the arm spheres checked against it (grouped by
+        #: link, in link order), their links, and the first of their contact keys
         self._fields = []
+        offset = len(self._pairs)
         for (joint, links), arms in groups.items():
             arms = np.array(sorted(arms))
-            spheres = np.flatnonzero(np.isin(s.link, arms))  # grouped by link, in link order
-            self._fields.append((joint, _body_field(kinematics, joint, links), spheres, arms))
-        self.n_keys = len(self._pairs) + sum(len(f[2]) for f in self._fields)
+            spheres = np.flatnonzero(np.isin(s.link, arms))
+            field = _body_field(kinematics, joint, links)
+            self._fields.append((joint, field, spheres, arms, offset))
+            offset += len(spheres)
+        self.n_keys = offset
+        #: the body keys (after the sphere pairs): their sphere, joint and field, and the fields
+        #: stacked for one lookup of all of them
+        self._body = np.concatenate([f[2] for f in self._fields] or [np.zeros(0, dtype=int)])
+        self._body_joint = np.concatenate(
+            [np.full(len(f[2]), f[0]) for f in self._fields] or [np.zeros(0, dtype=int)]
+        )
+        self._body_field = np.concatenate(
+            [np.full(len(f[2]), i) for i, f in enumerate(self._fields)] or [np.zeros(0, dtype=int)]
+        )
+        self._stack = FieldStack([f[1] for f in self._fields])
+        first = len(self._link_pairs)
+        groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
+        for _, _, spheres, arms, _ in self._fields:
+            groups.append(first + np.searchsorted(arms, s.link[spheres]))
+            first += len(arms)
+        #: which link pair (or arm link and body field) each contact key belongs to, (n_keys,)
+        self.key_group = np.concatenate(groups).astype(np.int64)
 
-    def contacts(self, batch: KinematicsBatch, near: float) -> SelfContacts:
-        """Contacts closer than `near` (a superset) at every configuration of a batch."""
+    def contacts(
+        self, batch: KinematicsBatch, near: float, refine: float | None = None
+    ) -> SelfContacts:
+        """Contacts closer than `near` at every configuration of a batch, evaluated as `at`
+        does."""
+        bound, _ = self._bounds(batch)
+        found = self.at(batch, *np.nonzero(bound < near), refine)
+        return _subset(found, found.value < near)
+
+    def sweep(
+        self, batch: KinematicsBatch, near: float, refine: float | None = None
+    ) -> tuple[SelfContacts, SelfContacts]:
+        """The contacts, at both ends, of each segment between consecutive configurations of a
+        batch and each key whose distance along the segment may fall below `near` by the
+        1-Lipschitz bound (f_a + f_b - |r_b - r_a|) / 2 (r: `relative`), evaluated as `at`
+        does with `refine` raised by |r_b - r_a| (the first's config is the segment)."""
+        bound, relative = self._bounds(batch)
+        moved = _norm(relative[1:] - relative[:-1])
+        segment, key = np.nonzero(0.5 * (bound[:-1] + bound[1:] - moved) < near)
+        if refine is not None:
+            refine = refine + moved[segment, key]
+        return self.at(batch, segment, key, refine), self.at(batch, segment + 1, key, refine)
+
+    def arrays(self) -> tuple:
+        """The model for compiled code: sphere pairs (P, 2); per body key its sphere, body joint
+        and field (B,) each; the body fields' `DistanceField.arrays`."""
+        fields = [f[1].arrays() for f in self._fields]
+        return self._pairs, self._body, self._body_joint, self._body_field, fields
+
+    def _bounds(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds (M, keys) of every contact's distance at every configuration of a batch
+        (the body fields' cheap ones), and the contacts' relative positions (M, keys, 3)."""
+        s = self.kinematics.spheres
+        i, j = self._pairs[:, 0], self._pairs[:, 1]
+        pair = batch.centres[:, i] - batch.centres[:, j]
+        local = self._local(batch)
+        m = len(batch.centres)
+        body = self._stack.lower_bound(local.reshape(-1, 3), np.tile(self._body_field, m))
+        bound = np.concatenate(
+            [
+                _norm(pair) - s.radius[i] - s.radius[j],
+                body.reshape(m, len(self._body)) - s.radius[self._body],
+            ],
+            axis=1,
+        )
+        return bound, np.concatenate([pair, local], axis=1)
+
+    def _local(self, batch: KinematicsBatch) -> np.ndarray:
+        """Centres (M, body keys, 3) of the body keys' spheres in their body joint's frame."""
+        rot, pos = batch.joint_rot[:, self._body_joint], batch.joint_pos[:, self._body_joint]
+        return np.einsum("mkba,mkb->mka", rot, batch.centres[:, self._body] - pos)
+
+    def at(
+        self,
+        batch: KinematicsBatch,
+        config: np.ndarray,
+        key: np.ndarray,
+        refine: float | np.ndarray | None = None,
+    ) -> SelfContacts:
+        """The contacts of given keys (K,) at given configurations (K,) of a batch. Distances to
+        the body fields below `refine` (a number or one per contact) are exact, the rest read
+        from the fields' tables (default: all exact)."""
         kin, s = self.kinematics, self.kinematics.spheres
-        la, lb = s.link_pairs[self._link_pairs, 0], s.link_pairs[self._link_pairs, 1]
-        gap = np.linalg.norm(batch.link_centres[:, la] - batch.link_centres[:, lb], axis=2)
-        gap -= s.link_radius[la] + s.link_radius[lb]
-        m, lp = np.nonzero(gap < near)
-        counts = self._offsets[lp + 1] - self._offsets[lp]
-        first = np.repeat(self._offsets[lp] - (np.cumsum(counts) - counts), counts)
-        pair = first + np.arange(counts.sum())
-        m = np.repeat(m, counts)
-        i, j = self._pairs[pair, 0], self._pairs[pair, 1]
+        config, key = np.asarray(config, dtype=np.int64), np.asarray(key, dtype=np.int64)
+        n, nv = len(key), kin.robot.model.nv
+        if refine is not None:
+            refine = np.broadcast_to(np.asarray(refine, dtype=float), (n,))
+        out = SelfContacts(
+            config,
+            key,
+            np.empty(n),
+            np.empty((n, 3)),
+            np.empty((n, 3, 3)),
+            np.empty((n, 3)),
+            np.empty((n, 3)),
+            np.empty((n, nv), dtype=bool),
+            np.empty((n, 3)),
+            np.empty((n, nv), dtype=bool),
+        )
+        (pair,) = np.nonzero(key < len(self._pairs))
+        m, i, j = config[pair], self._pairs[key[pair], 0], self._pairs[key[pair], 1]
         diff = batch.centres[m, i] - batch.centres[m, j]
         dist = np.linalg.norm(diff, axis=1)
-        value = dist - s.radius[i] - s.radius[j]
-        close = value < near
-        m, pair, i, j, value = m[close], pair[close], i[close], j[close], value[close]
-        normal = diff[close] / np.maximum(dist[close], 1e-12)[:, None]
-        parts = [
-            (
-                m,
-                pair,
-                value,
-                normal,
-                batch.centres[m, i],
-                kin.support[i],
-                batch.centres[m, j],
-                kin.support[j],
-            )
-        ]
-        offset = len(self._pairs)
-        for joint, field, spheres, arms in self._fields:
-            rot, pos = batch.joint_rot[:, joint], batch.joint_pos[:, joint]
-            # links whose bounding sphere is far from the body are skipped whole
-            hub = np.einsum("mba,mlb->mla", rot, batch.link_centres[:, arms] - pos[:, None])
-            gap = field.query(hub, near + s.link_radius[arms].max())[0] - s.link_radius[arms]
-            lm, la = np.nonzero(gap < near)
-            first = np.searchsorted(s.link[spheres], arms[la])
-            counts = np.bincount(s.link[spheres], minlength=len(s.links))[arms[la]]
-            mm = np.repeat(lm, counts)
-            kk = np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
-            world = batch.centres[mm, spheres[kk]]
-            local = np.einsum("kba,kb->ka", rot[mm], world - pos[mm])
-            value, grad = field.query(local, near + s.radius[spheres].max())
-            value = value - s.radius[spheres[kk]]
-            close = value < near
-            mm, kk, value, world = mm[close], kk[close], value[close], world[close]
-            normal = np.einsum("kab,kb->ka", rot[mm], grad[close])
-            n = len(mm)
-            parts.append(
-                (
-                    mm,
-                    offset + kk,
-                    value,
-                    normal,
-                    world,
-                    kin.support[spheres[kk]],
-                    world,
-                    np.broadcast_to(kin.joint_support[joint], (n, kin.robot.model.nv)),
-                )
-            )
-            offset += len(spheres)
-        cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
-        return SelfContacts(*cols)
+        out.value[pair] = dist - s.radius[i] - s.radius[j]
+        out.relative[pair], out.axes[pair] = diff, np.eye(3)
+        out.normal[pair] = diff / np.maximum(dist, 1e-12)[:, None]
+        out.point_a[pair], out.support_a[pair] = batch.centres[m, i], kin.support[i]
+        out.point_b[pair], out.support_b[pair] = batch.centres[m, j], kin.support[j]
+        for joint, field, spheres, _, offset in self._fields:
+            (mine,) = np.nonzero((key >= offset) & (key < offset + len(spheres)))
+            m, sphere = config[mine], spheres[key[mine] - offset]
+            rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
+            world = batch.centres[m, sphere]
+            local = np.einsum("kba,kb->ka", rot, world - pos)
+            radius = s.radius[sphere]
+            exact = None if refine is None else refine[mine] + radius
+            value, grad = field.query(local, refine=exact)
+            out.value[mine] = value - radius
+            out.relative[mine], out.axes[mine] = local, rot
+            out.normal[mine] = np.einsum("kab,kb->ka", rot, grad)
+            out.point_a[mine], out.support_a[mine] = world, kin.support[sphere]
+            out.point_b[mine], out.support_b[mine] = world, kin.joint_support[joint]
+        return out
 
     def rows(self, batch: KinematicsBatch, contacts: SelfContacts) -> np.ndarray:
         """Rows (K, dof): derivative of each contact's distance with respect to the joints."""
         c, n = contacts, contacts.normal
         rows = self.kinematics.point_rows(batch, c.config, c.point_a, c.support_a, n)
         return rows - self.kinematics.point_rows(batch, c.config, c.point_b, c.support_b, n)
+
+
+def _norm(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean norms (...,) of vectors (..., 3)."""
+    return np.sqrt(np.einsum("...a,...a->...", vectors, vectors))
+
+
+def _subset(contacts: SelfContacts, keep: np.ndarray) -> SelfContacts:
+    """The contacts selected by a mask or an index array."""
+    return SelfContacts(*(getattr(contacts, f.name)[keep] for f in dataclasses.fields(contacts)))
 
 
 def _reachable_pairs(

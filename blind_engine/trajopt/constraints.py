@@ -5,9 +5,20 @@ configurations between waypoints, with a margin of half its motion to the neighb
 (swept spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves
 far get more interpolated configurations, so that the margin stays small however long the step
 (a margin fixed while linearising would otherwise demand clearance a long step cannot have,
-measured on Stove: 0.094 m in a 0.044 m slot); links that may collide keep
-`self_distance` at every waypoint. All configurations are handled at once: one batched
-kinematics call, one distance-field query, one self-collision query per evaluation.
+measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` along
+each segment, bounded from its two waypoints alone: a contact distance f is 1-Lipschitz in the
+relative position of its two points, so along a segment over which that position moves by L it
+stays above (f_a + f_b - L) / 2, the segment's clearance bound (its linearisation includes L's).
+All configurations are handled at once: one batched kinematics call, one distance-field query,
+one self-collision query per evaluation; distances come from the fields' tables except within
+`exact_band` of their requirement.
+
+The linearised rows have a fixed pattern, so that one QP serves a whole solve: per segment the
+`map_rows` closest of its moving links (one row each: its closest sphere), per waypoint the
+`self_rows` closest link pairs, and the step bounds as hard rows. The l1 penalty takes the
+largest map violation of each segment and the largest self violation of each waypoint (one slack
+each: more slacks make PIQP's stages larger, fewer rows make it faster, measured in the
+benchmark notes).
 """
 
 from __future__ import annotations
@@ -22,6 +33,7 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.kinematics import KinematicsBatch
 from blind_engine.robot.self_collision import SelfContacts
+from blind_engine.trajopt._clearance import Clearance
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
 from blind_engine.trajopt.result import Stopwatch
@@ -31,7 +43,9 @@ from blind_engine.trajopt.result import Stopwatch
 class Evaluation:
     """Kinematics and constraint values at one trajectory."""
 
+    #: kinematics at the checked configurations (M) and at the waypoints (T+1)
     batch: KinematicsBatch
+    waypoints: KinematicsBatch
     #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m], (M,)
     seg: np.ndarray
     alpha: np.ndarray
@@ -40,9 +54,16 @@ class Evaluation:
     env_grad: np.ndarray
     #: distance each moving sphere must keep at each configuration, (M, S')
     env_req: np.ndarray
-    #: self-collision contacts at the waypoints, and their required distances
-    contacts: SelfContacts
+    #: self contacts checked along segments: each key at the segment's first waypoint (config =
+    #: segment) and at its second, (K,) each
+    self_a: SelfContacts
+    self_b: SelfContacts
+    #: the segments' clearance bounds (K,), what they must reach (K,), and whether the bound
+    #: allows for the relative motion (it does not within an endpoint's relaxation, where the
+    #: motion may slide along at the endpoint's distance)
+    self_clear: np.ndarray
     self_req: np.ndarray
+    self_swept: np.ndarray
     #: violation sums (collision m, steps rad) and the largest violation
     collision_sum: float
     step_sum: float
@@ -70,6 +91,22 @@ class TrajectoryConstraints:
         self._moving_links, self._moving_link_of = np.unique(
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
+        self._pair_groups = int(self.self_collision.key_group.max(initial=0)) + 1
+        s = self.kinematics.spheres
+        pairs, body, body_joint, body_field, fields = self.self_collision.arrays()
+        self._clearance = Clearance(
+            *self.kinematics.chain,
+            s.joint,
+            s.local,
+            s.radius,
+            self._moving,
+            pairs,
+            body,
+            body_joint,
+            body_field,
+            fields,
+            field.arrays(),
+        )
 
     def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Segment and interpolation weight (M,) of the checked configurations, in order along the
@@ -90,22 +127,31 @@ class TrajectoryConstraints:
         a = alpha[:, None]
         return (1 - a) * traj[seg] + a * traj[seg + 1]
 
-    def _env(self, batch: KinematicsBatch, near: float) -> tuple[np.ndarray, np.ndarray]:
+    def _env(
+        self, batch: KinematicsBatch, near: float, refine: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M, S') of the moving spheres to the map, and its gradient.
 
         Values at least `near` may be lower bounds: links whose bounding sphere is that far from
-        the map are not looked at sphere by sphere (their gradient is left zero).
+        the map (by the field's lower bound) are not looked at sphere by sphere (their gradient
+        is left zero). Sphere distances below `refine` (M, S') are exact, the others may be read
+        from the field's table (default: all exact).
         """
         s = self.kinematics.spheres
         links, radius = self._moving_links, s.link_radius[self._moving_links]
-        hub = self.field.query(batch.link_centres[:, links], near + radius.max())[0] - radius
+        hub = self.field.lower_bound(batch.link_centres[:, links]) - radius
         value = hub[:, self._moving_link_of]
         grad = np.zeros((*value.shape, 3))
         m, k = np.nonzero(value < near)
         if len(m):
             sphere = self._moving[k]
-            v, g = self.field.query(batch.centres[m, sphere], near + s.radius[sphere].max())
-            value[m, k], grad[m, k] = v - s.radius[sphere], g
+            r = s.radius[sphere]
+            v, g = self.field.query(
+                batch.centres[m, sphere],
+                near + r.max(),
+                None if refine is None else refine[m, k] + r,
+            )
+            value[m, k], grad[m, k] = v - r, g
         return value, grad
 
     def prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
@@ -113,7 +159,7 @@ class TrajectoryConstraints:
 
         A start or goal closer than d_s to the map cannot be moved; the required distance stays
         at the endpoint's own distance for `endpoint_hold_steps`, then rises to d_s over
-        `endpoint_relax_steps`. Self contacts: see `_self_required`.
+        `endpoint_relax_steps`. Self contacts: see `_self_segments`.
         """
         c, tol = self.cfg, 0.5 * self.cfg.constraint_tol
         batch = self.kinematics.evaluate(np.array([start, goal]))
@@ -124,18 +170,30 @@ class TrajectoryConstraints:
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
 
-    def _relaxed(self, wanted: float, end: np.ndarray, from_start: np.ndarray) -> np.ndarray:
-        """A required distance `wanted`, capped near the start and the goal by their own
-        distances `end` (2, ...) held for `endpoint_hold_steps`, then rising to `wanted` over
+    def keeps_clear(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
+        """Whether each configuration (M, dof) keeps `clearance` from the map and
+        `self_clearance` between links, each relaxed to the start's and the goal's own distance
+        where that is closer (the constraints must be prepared for them): decided by the
+        compiled kernel (`_clearance.cpp`) as the fields decide, from the nearest voxel centre's
+        value unless it lies within half a voxel diagonal of the threshold, then exactly."""
+        need_map = np.minimum(clearance, self._end_env.min(axis=0))
+        need_self = np.minimum(self_clearance, self._self_end.min(axis=0))
+        return self._clearance.keeps(np.atleast_2d(qs), need_map, need_self)
+
+    def _relaxed(
+        self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray
+    ) -> np.ndarray:
+        """Required distances capped near the start and the goal by their own distances `end`
+        (2, ...), held for `endpoint_hold_steps` and then rising by `wanted` over
         `endpoint_relax_steps`: what an endpoint already closer than `wanted` must reach along
         the motion. The hold lets the first and last step slide along a surface (Stove: a torso
         sphere 2 cm from the kitchen, which only moves up and down, could not rise).
-        `from_start` (steps) broadcasts against end[0]."""
+        `from_start` (steps) broadcasts against end[0] and `required`."""
         c = self.cfg
         rate = wanted / c.endpoint_relax_steps
         away = np.maximum(from_start - c.endpoint_hold_steps, 0.0)
         back = np.maximum(c.n_steps - from_start - c.endpoint_hold_steps, 0.0)
-        return np.minimum(np.minimum(wanted, end[0] + rate * away), end[1] + rate * back)
+        return np.minimum(np.minimum(required, end[0] + rate * away), end[1] + rate * back)
 
     def _env_required(self, batch: KinematicsBatch, from_start: np.ndarray) -> np.ndarray:
         """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half
@@ -149,14 +207,30 @@ class TrajectoryConstraints:
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
         swept = c.safe_distance + 0.5 * moved
-        return np.minimum(swept, self._relaxed(c.safe_distance, self._end_env, from_start[:, None]))
+        return self._relaxed(swept, c.safe_distance, self._end_env, from_start[:, None])
 
-    def _self_required(self, key: np.ndarray, from_start: np.ndarray) -> np.ndarray:
-        """Required distance of self contacts (K,) at `from_start` steps along the motion:
-        self_distance, relaxed like the map's near an endpoint where the pair is closer (the
-        spheres overlap conservatively at some rest poses; the Stove start has an upper arm 3 mm
-        from the torso, which a flat allowance of self_distance let the motion cut into)."""
-        return self._relaxed(self.cfg.self_distance, self._self_end[:, key], from_start)
+    def _self_segments(
+        self, waypoints: KinematicsBatch
+    ) -> tuple[SelfContacts, SelfContacts, np.ndarray, np.ndarray, np.ndarray]:
+        """Self contacts along the segments: the keys whose bound may fall within the margin, at
+        both ends; their clearance bounds (f_a + f_b - L) / 2 and requirements: self_distance,
+        relaxed near an endpoint where the pair is closer (the spheres overlap conservatively at
+        some rest poses; the Stove start has an upper arm 3 mm from the torso, which a flat
+        allowance of self_distance let the motion cut into), where the bound is the mean of
+        f_a and f_b instead (the motion may slide along at the endpoint's distance)."""
+        c, sc = self.cfg, self.self_collision
+        a, b = sc.sweep(waypoints, c.self_distance + c.margin, c.self_distance + c.exact_band)
+        segment, key = a.config, a.key
+        moved = np.linalg.norm(b.relative - a.relative, axis=1)
+        required = self._relaxed(
+            np.full(len(key), c.self_distance),
+            c.self_distance,
+            self._self_end[:, key],
+            segment + 0.5,
+        )
+        swept = required >= c.self_distance
+        clear = 0.5 * (a.value + b.value - np.where(swept, moved, 0.0))
+        return a, b, clear, required, swept
 
     def evaluate(self, traj: np.ndarray, watch: Stopwatch | None = None) -> Evaluation:
         """Distances, required distances and violations at a trajectory (T+1, dof); the time it
@@ -174,150 +248,218 @@ class TrajectoryConstraints:
         for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
             whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
-        from_start = seg + alpha
-        env_req = self._env_required(batch, from_start)
-        env, grad = self._env(batch, float(env_req.max()) + c.margin)
-        # self contacts at every checked configuration, as the map's: a finger swept 2.5 cm
-        # through the base between two waypoints that each kept self_distance (Stove)
-        contacts = self.self_collision.contacts(batch, c.self_distance + c.margin)
-        self_req = self._self_required(contacts.key, from_start[contacts.config])
+        env_req = self._env_required(batch, seg + alpha)
+        env, grad = self._env(batch, float(env_req.max()) + c.margin, env_req + c.exact_band)
+        self_a, self_b, self_clear, self_req, self_swept = self._self_segments(waypoints)
         t2 = time.perf_counter()
         watch.fk += t1 - t0
         watch.distance += t2 - t1
-        # l1 over (segment, link) groups of the largest violation in each: one slack per group
-        groups = len(self._moving_links) + 1
-        per_group = np.zeros((c.n_steps, groups))
+        # per segment, the sum of its map_rows largest link violations and of its self_rows
+        # largest pair violations (a norm of the violations, so an exact penalty as l1 is, and
+        # what the QP's rows model)
+        per_link = np.zeros((c.n_steps, len(self._moving_links)))
         np.maximum.at(
-            per_group,
-            (seg[:, None], self._moving_link_of[None, :]),
-            np.maximum(env_req - env, 0.0),
+            per_link, (seg[:, None], self._moving_link_of[None, :]), np.maximum(env_req - env, 0.0)
         )
-        slf = np.maximum(self_req - contacts.value, 0.0)
-        np.maximum.at(per_group, (seg[contacts.config], groups - 1), slf)
+        slf = np.maximum(self_req - self_clear, 0.0)
+        per_pair = np.zeros((c.n_steps, self._pair_groups))
+        np.maximum.at(per_pair, (self_a.config, self.self_collision.key_group[self_a.key]), slf)
+        per_group = np.stack(
+            [
+                _largest(per_link, c.map_rows).sum(axis=1),
+                _largest(per_pair, c.self_rows).sum(axis=1),
+            ],
+            axis=1,
+        )
         step = np.maximum(np.abs(np.diff(traj, axis=0)).max(axis=1) - c.max_step, 0.0)
         # self contacts count as held within self_tolerance: the spheres are conservative by
         # 1-4 cm, and the body fields' gradients jump at voxel faces
         allowance = max(c.self_tolerance - c.constraint_tol, 0.0)
-        worst = max(per_group[:, :-1].max(), step.max(), slf.max(initial=0.0) - allowance)
+        worst = max(per_link.max(), step.max(), slf.max(initial=0.0) - allowance)
         return Evaluation(
             batch,
+            waypoints,
             seg,
             alpha,
             env,
             grad,
             env_req,
-            contacts,
+            self_a,
+            self_b,
+            self_clear,
             self_req,
+            self_swept,
             float(per_group.sum()),
             float(step.sum()),
             worst,
         )
 
-    def rows(
-        self, traj: np.ndarray, ev: Evaluation, mu: float, watch: Stopwatch
-    ) -> list[PenaltyRows]:
-        """Collision, self-collision and step rows linearised at a trajectory."""
-        kin = self.kinematics
-        configs = self.configs(traj, ev.seg, ev.alpha)
-        t0 = time.perf_counter()
-        inner = np.zeros(len(configs), dtype=bool)
+    def slots(self, ev: Evaluation) -> tuple[int, int]:
+        """Links per segment and self-contact link pairs per segment that have a contact within
+        the margin, at most `map_rows` and `self_rows` (at least 1): the pattern the rows of an
+        evaluation need."""
+        c = self.cfg
+        inner = np.zeros(len(ev.seg), dtype=bool)
         inner[1:-1] = True
-        m, k = self._closest_rows(ev, inner)
-        normal = ev.env_grad[m, k]
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        env_rows = kin.normal_rows(ev.batch, m, self._moving[k], normal)
-        keep = self._closest_self_rows(ev, inner)
-        sc = SelfContacts(*(a[keep] for a in _fields(ev.contacts)))
-        self_rows = self.self_collision.rows(ev.batch, sc)
-        watch.fk += time.perf_counter() - t0
-        groups = len(self._moving_links) + 1
-        rows = self._distance_rows(
-            np.concatenate([m, sc.config]),
-            np.concatenate([self._moving_link_of[k], np.full(len(sc.config), groups - 1)]),
-            groups,
-            np.concatenate([env_rows, self_rows]),
-            np.concatenate([ev.env[m, k], sc.value]),
-            np.concatenate([ev.env_req[m, k], ev.self_req[keep]]),
-            configs,
-            ev,
-            mu,
-        )
-        return [rows, self._step_rows(mu)]
+        m, k = np.nonzero((ev.env - ev.env_req < c.margin) & inner[:, None])
+        link = np.unique(ev.seg[m] * len(self._moving_links) + self._moving_link_of[k])
+        links = np.bincount(link // len(self._moving_links), minlength=1).max()
+        close = ev.self_clear - ev.self_req < c.margin
+        group = self.self_collision.key_group[ev.self_a.key[close]]
+        pair = np.unique(ev.self_a.config[close] * self._pair_groups + group)
+        pairs = np.bincount(pair // self._pair_groups, minlength=1).max()
+        return int(np.clip(links, 1, c.map_rows)), int(np.clip(pairs, 1, c.self_rows))
 
-    def _closest_rows(self, ev: Evaluation, inner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(configuration, moving sphere) pairs to linearise: within the margin of their required
-        distance, and among the `rows_per_link` with the least slack of their link there."""
-        slack = ev.env - ev.env_req
-        m, k = np.nonzero((slack < self.cfg.margin) & inner[:, None])
-        keep = _least_slack(slack[m, k], (m, self._moving_link_of[k]), self.cfg.rows_per_link)
-        return m[keep], k[keep]
-
-    def _closest_self_rows(self, ev: Evaluation, inner: np.ndarray) -> np.ndarray:
-        """Indices of the self contacts to linearise: within the margin of their required
-        distance, and per segment and link pair the one with the least slack (all checked
-        configurations' rows made the Box QPs ~60% slower; a segment's pair shares one slack)."""
-        sc = ev.contacts
-        slack = sc.value - ev.self_req
-        (index,) = np.nonzero(inner[sc.config] & (slack < self.cfg.margin))
-        return index[_least_slack(slack[index], (ev.seg[sc.config[index]], sc.key[index]), 1)]
-
-    def _distance_rows(
+    def rows(
         self,
-        m: np.ndarray,
-        group: np.ndarray,
-        groups: int,
-        grad: np.ndarray,
-        value: np.ndarray,
-        required: np.ndarray,
-        configs: np.ndarray,
+        traj: np.ndarray,
         ev: Evaluation,
         mu: float,
-    ) -> PenaltyRows:
-        """value + grad . (q(m) - q0(m)) + s >= required, one row per contact; the rows of one
-        segment and link (self contacts: one segment) share a slack, which keeps PIQP's
-        multistage blocks small (one slack per row is ~3x slower)."""
-        seg, alpha = ev.seg[m], ev.alpha[m][:, None]
-        coef = np.stack([(1 - alpha) * grad, alpha * grad], axis=1)
-        n = len(m)
-        # aim half the tolerance inside, so that linearisation error does not leave a result
-        # violating by a hair (the body fields' gradients jump at voxel faces)
-        target = required + 0.5 * self.cfg.constraint_tol
-        lower = target - value + np.einsum("kd,kd->k", grad, configs[m])
+        watch: Stopwatch,
+        slots: tuple[int, int],
+    ) -> list[PenaltyRows]:
+        """Map, self-collision and step rows linearised at a trajectory, with `slots` links and
+        self-contact pairs per segment (see `slots`)."""
+        t0 = time.perf_counter()
+        env_rows = self._env_rows(traj, ev, mu, slots[0])
+        self_rows = self._self_rows(traj, ev, mu, slots[1])
+        watch.fk += time.perf_counter() - t0
+        return [env_rows, self_rows, self._step_rows()]
+
+    def _env_rows(self, traj: np.ndarray, ev: Evaluation, mu: float, links: int) -> PenaltyRows:
+        """value + grad . (q(m) - q0(m)) + s >= required for the `rows_per_link` (configuration,
+        sphere) pairs of least slack within the margin of each moving link, for the `links` links
+        of least slack of each segment; a link's rows share its slack."""
+        c, kin = self.cfg, self.kinematics
+        per = c.rows_per_link
+        slack = ev.env - ev.env_req
+        inner = np.zeros(len(ev.seg), dtype=bool)
+        inner[1:-1] = True
+        m, k = np.nonzero((slack < c.margin) & inner[:, None])
+        link = ev.seg[m] * len(self._moving_links) + self._moving_link_of[k]
+        keep = _least_slack(slack[m, k], link, per)
+        m, k, link = m[keep], k[keep], link[keep]
+        rank = _rank(link)
+        best = np.flatnonzero(rank == 0)
+        chosen = best[_least_slack(slack[m[best], k[best]], ev.seg[m[best]], links)]
+        slot = np.full(link.max(initial=-1) + 1, -1)
+        slot[link[chosen]] = _rank(ev.seg[m[chosen]])
+        keep = slot[link] >= 0
+        m, k, link, rank = m[keep], k[keep], link[keep], rank[keep]
+        normal = ev.env_grad[m, k]
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        grad = kin.normal_rows(ev.batch, m, self._moving[k], normal)
+        segment = ev.seg[m]
+        row = ((segment * links + slot[link]) * per) + rank
+        n, dof = c.n_steps * links * per, self.robot.dof
+        alpha = ev.alpha[m][:, None]
+        coef = np.zeros((n, 2, dof))
+        coef[row, 0], coef[row, 1] = (1 - alpha) * grad, alpha * grad
+        lower = np.full(n, -np.inf)
+        lower[row] = self._target(ev.env_req[m, k]) - ev.env[m, k]
+        lower[row] += np.einsum("kd,kd->k", grad, self.configs(traj, segment, ev.alpha[m]))
+        segments = np.repeat(np.arange(c.n_steps), links * per)
         return PenaltyRows(
-            waypoint=np.stack([seg, seg + 1], axis=1),
+            waypoint=np.stack([segments, segments + 1], axis=1),
             coef=coef,
             lower=lower,
             upper=np.full(n, np.inf),
-            slack=seg * groups + group,
+            slack=np.arange(n) // per,
             sign=np.ones(n),
-            weight=np.full(self.cfg.n_steps * groups, mu),
+            weight=np.full(n // per, mu),
         )
 
-    def _step_rows(self, mu: float) -> PenaltyRows:
-        """-max_step <= q_{t+1} - q_t <= max_step per joint, one shared slack per step."""
+    def _self_rows(self, traj: np.ndarray, ev: Evaluation, mu: float, per: int) -> PenaltyRows:
+        """bound + grad_a . (q_t - q0_t) + grad_b . (q_t+1 - q0_t+1) + s >= required for the
+        self contact of least slack of each link pair (or arm link and body field) within the
+        margin, for the `per` pairs of least slack along each segment t."""
+        c, sc = self.cfg, self.self_collision
+        slack = ev.self_clear - ev.self_req
+        (index,) = np.nonzero(slack < c.margin)
+        t = ev.self_a.config[index]
+        index = index[
+            _least_slack(
+                slack[index], t * self._pair_groups + sc.key_group[ev.self_a.key[index]], 1
+            )
+        ]
+        index = index[_least_slack(slack[index], ev.self_a.config[index], per)]
+        a = SelfContacts(*(x[index] for x in _fields(ev.self_a)))
+        b = SelfContacts(*(x[index] for x in _fields(ev.self_b)))
+        step = b.relative - a.relative
+        length = np.linalg.norm(step, axis=1, keepdims=True)
+        direction = np.where(ev.self_swept[index, None], step / np.maximum(length, 1e-12), 0.0)
+        # d|r_b - r_a| / dq: the contacts' rows along the relative motion instead of the normal
+        along_a = sc.rows(
+            ev.waypoints, dataclasses.replace(a, normal=np.einsum("kab,kb->ka", a.axes, direction))
+        )
+        along_b = sc.rows(
+            ev.waypoints, dataclasses.replace(b, normal=np.einsum("kab,kb->ka", b.axes, direction))
+        )
+        grad_a = 0.5 * (sc.rows(ev.waypoints, a) + along_a)
+        grad_b = 0.5 * (sc.rows(ev.waypoints, b) - along_b)
+        t = a.config
+        row = t * per + _rank(t)
+        n, dof = c.n_steps * per, self.robot.dof
+        coef = np.zeros((n, 2, dof))
+        coef[row, 0], coef[row, 1] = grad_a, grad_b
+        lower = np.full(n, -np.inf)
+        lower[row] = self._target(ev.self_req[index]) - ev.self_clear[index]
+        lower[row] += np.einsum("kd,kd->k", grad_a, traj[t]) + np.einsum(
+            "kd,kd->k", grad_b, traj[t + 1]
+        )
+        segments = np.repeat(np.arange(c.n_steps), per)
+        return PenaltyRows(
+            waypoint=np.stack([segments, segments + 1], axis=1),
+            coef=coef,
+            lower=lower,
+            upper=np.full(n, np.inf),
+            slack=np.arange(n),
+            sign=np.ones(n),
+            weight=np.full(n, mu),
+        )
+
+    def _target(self, required: np.ndarray) -> np.ndarray:
+        """What a row aims for: half the tolerance inside the required distance, so that
+        linearisation error does not leave a result violating by a hair (the body fields'
+        gradients jump at voxel faces)."""
+        return required + 0.5 * self.cfg.constraint_tol
+
+    def _step_rows(self) -> PenaltyRows:
+        """-max_step <= q_{t+1} - q_t <= max_step per joint, as hard rows."""
         T, dof, ms = self.cfg.n_steps, self.robot.dof, self.cfg.max_step
         t = np.repeat(np.arange(T), dof)
         eye = np.tile(np.eye(dof), (T, 1))
-        coef = np.stack([-eye, eye], axis=1)
-        both = np.concatenate
         n = T * dof
+        coef = np.stack([-eye, eye], axis=1)
         return PenaltyRows(
-            waypoint=both([np.stack([t, t + 1], 1)] * 2),
-            coef=both([coef, coef]),
-            lower=both([np.full(n, -np.inf), np.full(n, -ms)]),
-            upper=both([np.full(n, ms), np.full(n, np.inf)]),
-            slack=both([t, t]),
-            sign=both([-np.ones(n), np.ones(n)]),
-            weight=np.full(T, mu),
+            waypoint=np.stack([t, t + 1], 1),
+            coef=coef,
+            lower=np.full(n, -ms),
+            upper=np.full(n, ms),
+            slack=np.full(n, -1),
+            sign=np.ones(n),
+            weight=np.zeros(0),
+            support=coef != 0,
         )
 
 
-def _least_slack(slack: np.ndarray, group: tuple[np.ndarray, np.ndarray], count: int) -> np.ndarray:
-    """Indices of the `count` entries with the least slack in each group (given by two integer
-    keys per entry), ordered by group and then slack."""
-    order = np.lexsort((slack, group[1], group[0]))
-    a, b = group[0][order], group[1][order]
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
-    start = np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
-    return order[np.arange(len(order)) - start < count]
+def _largest(values: np.ndarray, count: int) -> np.ndarray:
+    """The `count` largest entries of each row of values (n, m), or all of them if fewer."""
+    if values.shape[1] <= count:
+        return values
+    return -np.partition(-values, count - 1, axis=1)[:, :count]
+
+
+def _least_slack(slack: np.ndarray, group: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the `count` entries with the least slack in each group (an integer key per
+    entry), ordered by group and then slack."""
+    order = np.lexsort((slack, group))
+    return order[_rank(group[order]) < count]
+
+
+def _rank(group: np.ndarray) -> np.ndarray:
+    """Position of each entry among the entries of its group, for entries sorted by group."""
+    first = np.ones(len(group), dtype=bool)
+    first[1:] = group[1:] != group[:-1]
+    start = np.maximum.accumulate(np.where(first, np.arange(len(group)), 0))
+    return np.arange(len(group)) - start
