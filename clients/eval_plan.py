@@ -147,8 +147,8 @@ def load_records(
 
     A last line cut short by the interruption is dropped (the file is rewritten without it).
     Raises ValueError when a planned episode was recorded with another seed, feature set,
-    budget or graph protocol (in-process records without one used "shared"; sessions over zenoh
-    plan their own), since the two would not be the same experiment.
+    budget or graph protocol (records without one used "shared"), since the two would not be the
+    same experiment.
     """
     if not path.exists():
         return {}
@@ -175,9 +175,6 @@ def load_records(
             }
             theirs = {name: rec[name] for name in ("seed", "features", "budget")}
             theirs["graphs"] = rec.get("graphs", "shared")
-            if rec.get("via") == "zenoh":
-                # a session plans its own G_exp in the planner: no graph file, no protocol
-                del ours["graphs"], theirs["graphs"]
             if ours != theirs:
                 raise ValueError(
                     f"{path}:{number}: episode {key} was recorded with {theirs}, this evaluation "

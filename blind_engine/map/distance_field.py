@@ -6,20 +6,30 @@ distance transform finds, for every voxel centre, the nearest voxel of the other
 occupied; inside: free); a query point takes the closest of the boxes found for the 8 voxel
 centres around it, which is exact except where the nearest boxes of all 8 centres miss the
 point's own nearest box (measured against coal in the benchmark notes).
+
+That exact query costs ~1.5 us a point. A packed float32 table of the value and gradient at every
+voxel centre answers in ~0.05 us: the nearest centre's value plus its gradient times the offset
+(first order; exact along a face, within twice the offset of the exact value elsewhere, since the
+field is 1-Lipschitz). Callers ask for the exact value only where it decides something (`refine`).
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
+from blind_engine.map._field import Field
 from blind_engine.map.occupancy import OCCUPIED, OccupancyGrid
 
 #: value of the field when the map holds no occupied voxel, metres (farther than any query cares)
 FAR: float = 100.0
+
+#: half a voxel's diagonal, in voxels (sqrt(3) / 2, rounded up): the farthest a point is from its
+#: nearest voxel centre, so (the field being 1-Lipschitz) how far below that centre's value the
+#: point's value may lie
+HALF_DIAGONAL: float = 0.87
 
 
 @dataclass(frozen=True)
@@ -51,81 +61,101 @@ class DistanceField:
         self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1])
         #: centre of the nearest voxel of the other kind, per voxel (flat); None if one kind only
         self._nearest = None
+        #: value and gradient at every voxel centre, float32 (voxels, 4); None if one kind only
+        self._table = None
         if nearest is not None:
-            self._nearest = self.first_centre + nearest.reshape(3, -1).T * res
+            self._nearest = np.ascontiguousarray(self.first_centre + nearest.reshape(3, -1).T * res)
+            centres = self.first_centre + np.indices(self.shape).reshape(3, -1).T * res
+            self._table = _centre_table(centres, self._values_flat, self._nearest, res)
         #: lower bound of the distance at the border of the padded grid, metres
         if self._nearest is None:  # one kind only: FAR everywhere (or -FAR)
             self.padding = float(self.values.flat[0])
         else:
             self.padding = max(pad - 1, 0) * res
+        self._kernel = Field(*self.arrays())
 
-    def query(self, points: np.ndarray, near: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    def query(
+        self, points: np.ndarray, near: float = np.inf, refine: float | np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) and its gradient (..., 3) at points (..., 3).
 
         Points that are surely farther than `near` (by the value of their nearest voxel centre,
         less half a voxel diagonal) and points outside the padded grid get a lower bound of
-        their distance instead, with a zero gradient or the direction away from the grid.
+        their distance instead, with a zero gradient or the direction away from the grid. Of
+        the others, those surely farther than `refine` (a number or one per point; default
+        `near`) read the table (`table_query`); the rest get the exact value.
         """
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
         p = points.reshape(-1, 3)
+        refine = near if refine is None else refine
+        near = np.broadcast_to(np.asarray(near, dtype=float), lead).reshape(-1)
+        refine = np.broadcast_to(np.asarray(refine, dtype=float), lead).reshape(-1)
+        value, grad = self._kernel.query(p, near, refine)
+        return value.reshape(lead), grad.reshape((*lead, 3))
+
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """A lower bound (...,) of the signed distance at points (..., 3), within twice half a
+        voxel diagonal of it: the nearest voxel centre's value less half the diagonal (outside
+        the padded grid, as `query`)."""
+        points = np.asarray(points, dtype=float)
+        p = points.reshape(-1, 3)
         clamped = np.minimum(np.maximum(p, self.first_centre), self._upper)
         gap = p - clamped
         outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
-        value = self.padding + outside
-        grad = np.zeros_like(p)
-        away = outside > 0
-        grad[away] = gap[away] / outside[away, None]
-        inner = np.flatnonzero(~away) if self._nearest is not None else np.zeros(0, dtype=int)
-        n = np.array(self.shape)
-        if np.isfinite(near) and len(inner):
-            u = np.rint((p[inner] - self.first_centre) / self.resolution).astype(np.int64)
-            u = np.minimum(np.maximum(u, 0), n - 1)
-            bound = self.values[u[:, 0], u[:, 1], u[:, 2]] - 0.87 * self.resolution
-            value[inner] = bound
-            inner = inner[bound < near]
-        if len(inner):
-            value[inner], grad[inner] = self._exact(p[inner])
-        return value.reshape(lead), grad.reshape((*lead, 3))
+        if self._table is None:
+            return (self.padding + outside).reshape(points.shape[:-1])
+        flat, _ = self._nearest_centre(clamped)
+        inside = self._values_flat[flat] - HALF_DIAGONAL * self.resolution
+        return np.where(outside > 0, self.padding + outside, inside).reshape(points.shape[:-1])
 
-    def _exact(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance and gradient at points (k, 3) inside the padded grid.
+    def arrays(self) -> tuple:
+        """The field for compiled code: centre values (n,), nearest centres of the other kind
+        (n, 3) and the table (n, 4) (both empty if one kind only), first and last centre, shape,
+        voxel size, padding."""
+        mixed = self._nearest is not None
+        return (
+            self._values_flat,
+            self._nearest if mixed else np.zeros((0, 3)),
+            self._table if mixed else np.zeros((0, 4), dtype=np.float32),
+            self.first_centre,
+            self._upper,
+            np.array(self.shape),
+            self.resolution,
+            self.padding,
+        )
 
-        The candidates are, for each of the 8 voxel centres around a point, the voxel box
-        nearest to that centre of the kind the point is not in (or that voxel itself when it is
-        of that kind); the value is the distance to the closest candidate. It is the exact
-        distance to the union of voxel boxes whenever the point's nearest box is among the
-        candidates, and its gradient is exact; trilinear interpolation of the same values
-        overestimates clearance next to edges and corners by up to half a voxel.
-        """
-        n = np.array(self.shape)
-        res, h = self.resolution, 0.5 * self.resolution
-        u = (p - self.first_centre) / res
-        own = np.minimum(np.maximum(np.rint(u).astype(np.int64), 0), n - 1)
-        inside = self._values_flat[own @ self._strides] < 0
-        base = np.minimum(np.maximum(np.floor(u).astype(np.int64), 0), np.maximum(n - 2, 0))
-        flat_base = base @ self._strides
-        best = np.full(len(p), np.inf)
-        closest = np.zeros_like(p)
-        for corner in itertools.product((0, 1), repeat=3):
-            flat = flat_base + int(np.dot(corner, self._strides))
-            same = (self._values_flat[flat] < 0) == inside
-            own_centre = self.first_centre + (base + corner) * res
-            centre = np.where(same[:, None], self._nearest[flat], own_centre)
-            point = np.minimum(np.maximum(p, centre - h), centre + h)
-            gap = p - point
-            d = np.einsum("ka,ka->k", gap, gap)
-            better = d < best
-            best[better] = d[better]
-            closest[better] = point[better]
-        dist = np.sqrt(best)
-        direction = (p - closest) / np.maximum(dist, 1e-12)[:, None]
-        sign = np.where(inside, -1.0, 1.0)
-        return sign * dist, sign[:, None] * direction
+    def table_query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (...,) and gradient (..., 3) read from the table at points (..., 3):
+        within `2 * HALF_DIAGONAL * resolution` of the exact value (and exact along a voxel face);
+        outside the padded grid a lower bound, as `query`."""
+        return self.query(points, refine=-np.inf)
+
+    def _nearest_centre(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat index (k,) of the voxel centre nearest to each point (k, 3) of the padded grid,
+        and the point's offset from it (k, 3)."""
+        u = np.rint((p - self.first_centre) / self.resolution)
+        np.clip(u, 0, np.array(self.shape) - 1, out=u)
+        return u.astype(np.int64) @ self._strides, p - self.first_centre - u * self.resolution
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (...,) at points (..., 3)."""
         return self.query(points)[0]
+
+
+def _centre_table(
+    centres: np.ndarray, values: np.ndarray, nearest: np.ndarray, res: float
+) -> np.ndarray:
+    """Value and gradient (voxels, 4) float32 at voxel centres (voxels, 3) of signed distances
+    `values` to the nearest voxel boxes of the other kind, centred at `nearest` (voxels, 3)."""
+    h = 0.5 * res
+    gap = centres - np.minimum(np.maximum(centres, nearest - h), nearest + h)
+    # a centre is at least half a voxel from any box of the other kind, so gap is never zero
+    direction = gap / np.sqrt(np.einsum("ka,ka->k", gap, gap))[:, None]
+    table = np.empty((len(values), 4), dtype=np.float32)
+    table[:, 0] = values
+    table[:, 1:] = np.where(values[:, None] < 0, -direction, direction)
+    return table
 
 
 def _signed_distance(occupied: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray | None]:
@@ -147,3 +177,39 @@ def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.nda
     grid = np.indices(mask.shape)
     gap = np.maximum(np.abs(grid - nearest) * res - 0.5 * res, 0.0)
     return np.sqrt(np.sum(gap**2, axis=0)), nearest.astype(np.int32)
+
+
+class FieldStack:
+    """Several distance fields of one voxel size answered in one call, each point naming its
+    field: the per-call cost of numpy, not the points, dominates small queries."""
+
+    def __init__(self, fields: list[DistanceField]) -> None:
+        if len({f.resolution for f in fields}) > 1:
+            raise ValueError(f"fields of one voxel size only, got {[f.resolution for f in fields]}")
+        self.fields = fields
+        self.resolution = fields[0].resolution if fields else 1.0
+        self._values = np.concatenate([f._values_flat for f in fields] or [np.zeros(0)])
+        self._offset = np.cumsum([0] + [f._values_flat.size for f in fields])[:-1]
+        self._first = np.array([f.first_centre for f in fields]).reshape(-1, 3)
+        self._upper = np.array([f._upper for f in fields]).reshape(-1, 3)
+        self._last = np.array([np.array(f.shape) - 1 for f in fields]).reshape(-1, 3)
+        self._strides = np.array([f._strides for f in fields]).reshape(-1, 3)
+        self._padding = np.array([f.padding for f in fields])
+
+    def _centre(self, points: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest voxel centre's value (k,) of points (k, 3) in fields (k,), and their
+        distance outside their padded grids (k,)."""
+        first = self._first[field]
+        clamped = np.minimum(np.maximum(points, first), self._upper[field])
+        gap = points - clamped
+        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
+        u = np.rint((clamped - first) / self.resolution)
+        u = np.minimum(np.maximum(u, 0), self._last[field]).astype(np.int64)
+        flat = self._offset[field] + np.einsum("ka,ka->k", u, self._strides[field])
+        return self._values[flat], outside
+
+    def lower_bound(self, points: np.ndarray, field: np.ndarray) -> np.ndarray:
+        """`DistanceField.lower_bound` at points (k, 3) in fields (k,)."""
+        centre, outside = self._centre(points, field)
+        inside = centre - HALF_DIAGONAL * self.resolution
+        return np.where(outside > 0, self._padding[field] + outside, inside)

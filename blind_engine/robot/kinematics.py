@@ -1,7 +1,7 @@
 """Batched kinematics of the planning group: sphere centres and their Jacobians, all at once.
 
-The kinematic chain is replayed in numpy from pinocchio's joint placements and axes for all
-waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
+The kinematic chain is replayed in compiled code from pinocchio's joint placements and axes for
+all waypoints at once (checked against pinocchio in the tests); sphere centres and their positional
 Jacobians follow from it without a loop over waypoints (frame poses and the end effector's
 Jacobian at a few waypoints come from pinocchio, `blind_engine.robot.frames`).
 """
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from blind_engine.robot._kinematics import Chain
 from blind_engine.robot.spec import RobotSpec
 from blind_engine.robot.spheres import SphereCfg, cover_robot
 
@@ -50,42 +51,31 @@ class SphereKinematics:
         self.joint_support = support
         self.support = support[self.spheres.joint]
         self._axes = _joint_axes(model, model.createData())
+        #: the chain below the base, joint by joint (1..J-1): parent, placement rotation (3, 3) and
+        #: translation (3,), velocity index, axis (3,), whether prismatic
+        joints = range(1, model.njoints)
+        self.chain = (
+            np.array([model.parents[j] for j in joints], dtype=np.int64),
+            np.array([model.jointPlacements[j].rotation for j in joints]).reshape(-1, 3, 3),
+            np.array([model.jointPlacements[j].translation for j in joints]).reshape(-1, 3),
+            np.array([model.joints[j].idx_v for j in joints], dtype=np.int64),
+            np.array([self._axes[j][0] for j in joints]).reshape(-1, 3),
+            np.array([self._axes[j][1] for j in joints], dtype=bool),
+        )
+        self._kernel = Chain(*self.chain)
+        spheres = self.spheres
+        self._points = (spheres.joint, spheres.local, spheres.link_joint, spheres.link_local)
 
     def evaluate(self, qs: np.ndarray) -> KinematicsBatch:
         """Sphere centres and joint Jacobians at configurations (M, dof), all at once.
 
-        The chain is replayed in numpy from pinocchio's joint placements and axes: reading
-        pinocchio's per-joint placements from Python costs ~25 us a configuration, far more than
-        the kinematics; tests check the result against `pin.computeJointJacobians`.
+        The chain is replayed in compiled code (`_kinematics.cpp`, `chain.hpp`) from pinocchio's
+        joint placements and axes: reading pinocchio's per-joint placements from Python costs
+        ~25 us a configuration, and numpy's passes ~1-3 ms a trajectory; tests check the result
+        against `pin.computeJointJacobians`.
         """
-        model = self.robot.model
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        m, nj = len(qs), model.njoints
-        rot = np.empty((m, nj, 3, 3))
-        pos = np.empty((m, nj, 3))
-        rot[:, 0], pos[:, 0] = np.eye(3), 0.0
-        jv = np.zeros((m, 3, model.nv))
-        jw = np.zeros((m, 3, model.nv))
-        for j in range(1, nj):
-            parent, place = model.parents[j], model.jointPlacements[j]
-            iv = model.joints[j].idx_v
-            axis, prismatic = self._axes[j]
-            base_rot = rot[:, parent] @ place.rotation
-            pos[:, j] = pos[:, parent] + rot[:, parent] @ place.translation
-            world_axis = base_rot @ axis
-            if prismatic:
-                rot[:, j] = base_rot
-                pos[:, j] += world_axis * qs[:, iv, None]
-                jv[:, :, iv] = world_axis
-            else:
-                rot[:, j] = base_rot @ _rotations(axis, qs[:, iv])
-                jv[:, :, iv] = np.cross(pos[:, j], world_axis)
-                jw[:, :, iv] = world_axis
-        s = self.spheres
-        centres = np.einsum("msab,sb->msa", rot[:, s.joint], s.local) + pos[:, s.joint]
-        j = s.link_joint
-        links = np.einsum("mlab,lb->mla", rot[:, j], s.link_local) + pos[:, j]
-        return KinematicsBatch(centres, links, rot, pos, jv, jw)
+        return KinematicsBatch(*self._kernel.evaluate(qs, *self._points))
 
     def normal_rows(
         self, batch: KinematicsBatch, config: np.ndarray, sphere: np.ndarray, normal: np.ndarray
@@ -105,7 +95,7 @@ class SphereKinematics:
         """Rows (K, dof): derivative of normal . p for points (K, 3) moved by the joints in
         support (K, dof) at configurations config (K,)."""
         rows = np.einsum("ka,kad->kd", normal, batch.jv[config])
-        rows += np.einsum("ka,kad->kd", np.cross(points, normal), batch.jw[config])
+        rows += np.einsum("ka,kad->kd", _cross(points, normal), batch.jw[config])
         return rows * support
 
     def point_jacobians(
@@ -132,8 +122,13 @@ def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray,
     return axes
 
 
-def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotation matrices (M, 3, 3) about a unit axis by angles (M,), Rodrigues' formula."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products (M, 3) of vectors (M, 3) (np.cross costs ~20 us a call in overhead)."""
+    return np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )
