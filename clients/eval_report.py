@@ -55,6 +55,7 @@ TABLE2_ROWS: tuple[tuple[str | None, str, str], ...] = (
     (None, "PBLIND", "pblind"),
     (None, "RBLIND", "rblind"),
     (None, "TRAJOPT", "trajopt"),
+    (None, "BLIND, paper's likelihood", "blind_paper"),
 )
 
 Record = Mapping[str, Any]

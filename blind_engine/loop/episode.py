@@ -144,11 +144,12 @@ class IterationRecord:
     planner_status: str
     #: per guidance target, whether the motion reached it
     targets_met: tuple[bool, ...]
-    #: seconds spent in the guidance search
+    #: CPU seconds of this process spent in the guidance search (CPU rather than wall time, so
+    #: that figures hold on a shared machine)
     guidance_time: float
-    #: seconds spent in Guided TrajOpt (or the Cartesian planner)
+    #: CPU seconds spent in Guided TrajOpt (or the Cartesian planner)
     planning_time: float
-    #: seconds spent learning from this iteration's critique (BIRL), 0 when accepted
+    #: CPU seconds spent learning from this iteration's critique (BIRL), 0 when accepted
     learning_time: float
     #: motions planned for this candidate (the segment likelihood tries the next-ranked path
     #: when a motion is less likely good than its path promised)
@@ -247,14 +248,14 @@ class BlindEpisode:
                 f"propose() needs a running episode with no candidate awaiting review "
                 f"(done={self.done}, pending={self._pending is not None})"
             )
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         if hasattr(self.learner, "sample_rewards"):
             path, motion, notes = self._posterior_candidate()
         else:
             path = bellman_ford_path(self.model, self.learner.reward(self.rng))
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             motion = self.follower.follow(self.model, path, self.rng)
-            notes = {"guidance_time": t1 - t0, "planning_time": time.perf_counter() - t1}
+            notes = {"guidance_time": t1 - t0, "planning_time": time.process_time() - t1}
         candidate = Candidate(
             iteration=len(self.records) + 1,
             trajectory=motion.trajectory,
@@ -270,7 +271,7 @@ class BlindEpisode:
         cfg.tries paths planned until one is as likely good as its path promised (within
         verify_ratio); the likeliest motion planned is the candidate."""
         c, learner = self.cfg, self.learner
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         ranked = ranked_paths(self.model, learner)
         grown, t_grow = 0, 0.0
         if (
@@ -279,16 +280,16 @@ class BlindEpisode:
             and self._growths < c.max_growths
             and ranked[0].log_safe < np.log(max(c.grow_below, 1e-300))
         ):
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             result = self.grower.grow(self.model, learner, self.rng)
-            t_grow = time.perf_counter() - t1
+            t_grow = time.process_time() - t1
             self._growths += 1
             if result is not None:
                 self.model, grown = result
                 learner.rebase(self.model)
                 ranked = ranked_paths(self.model, learner)
-        guidance = time.perf_counter() - t0 - t_grow
-        best, planned, t1 = None, 0, time.perf_counter()
+        guidance = time.process_time() - t0 - t_grow
+        best, planned, t1 = None, 0, time.process_time()
         for option in ranked[: c.tries]:
             motion = self.follower.follow(self.model, option.path, self.rng)
             planned += 1
@@ -300,7 +301,7 @@ class BlindEpisode:
         assert best is not None
         notes = {
             "guidance_time": guidance,
-            "planning_time": time.perf_counter() - t1 + t_grow,
+            "planning_time": time.process_time() - t1 + t_grow,
             "planned": planned,
             "grown": grown,
             "log_safe": best[2],
@@ -317,7 +318,7 @@ class BlindEpisode:
         if isinstance(verdict, Critique):
             verdict.check(candidate)
             labels = verdict.labels
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             self.learner.learn(
                 self.model.edge_ids(path),
                 np.array(labels),
@@ -325,7 +326,7 @@ class BlindEpisode:
                 trajectory=motion.trajectory,
                 segment_steps=motion.segment_steps,
             )
-            t_learn = time.perf_counter() - t0
+            t_learn = time.process_time() - t0
         elif not isinstance(verdict, Accept):
             raise TypeError(f"a verdict is Accept or Critique, got {type(verdict).__name__}")
         self._pending = None

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,42 +36,14 @@ from blind_engine.trajopt._clearance import Clearance
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
 from blind_engine.trajopt.result import Stopwatch
-
-
-@dataclass(frozen=True, eq=False)
-class Evaluation:
-    """Kinematics and constraint values at one trajectory."""
-
-    #: kinematics at the checked configurations (M) and at the waypoints (T+1)
-    batch: KinematicsBatch
-    waypoints: KinematicsBatch
-    #: configuration m interpolates waypoints seg[m] and seg[m] + 1 with weight alpha[m], (M,)
-    seg: np.ndarray
-    alpha: np.ndarray
-    #: signed distance of each moving sphere to the map at each checked configuration, (M, S')
-    env: np.ndarray
-    env_grad: np.ndarray
-    #: distance each moving sphere must keep at each configuration, (M, S')
-    env_req: np.ndarray
-    #: self contacts checked along segments: each key at the segment's first waypoint (config =
-    #: segment) and at its second, (K,) each
-    self_a: SelfContacts
-    self_b: SelfContacts
-    #: the segments' clearance bounds (K,), what they must reach (K,), and whether the bound
-    #: allows for the relative motion (it does not within an endpoint's relaxation, where the
-    #: motion may slide along at the endpoint's distance)
-    self_clear: np.ndarray
-    self_req: np.ndarray
-    self_swept: np.ndarray
-    #: violation sums (collision m, steps rad) and the largest violation
-    collision_sum: float
-    step_sum: float
-    worst: float
-
-
-def _fields(record: KinematicsBatch | SelfContacts) -> tuple[np.ndarray, ...]:
-    """The arrays of a batch record, in field order, without copying them."""
-    return tuple(getattr(record, f.name) for f in dataclasses.fields(record))
+from blind_engine.trajopt.rows import (
+    Evaluation,
+    batch_fields,
+    group_rank,
+    largest,
+    least_slack,
+    step_rows,
+)
 
 
 class TrajectoryConstraints:
@@ -244,8 +215,12 @@ class TrajectoryConstraints:
         between = self.kinematics.evaluate(self.configs(traj, seg[inner], alpha[inner]))
         at_waypoint = np.flatnonzero(alpha == 0)
         at_waypoint = np.append(at_waypoint, len(seg) - 1)
-        batch = KinematicsBatch(*(np.empty((len(seg), *w.shape[1:])) for w in _fields(waypoints)))
-        for whole, w, b in zip(_fields(batch), _fields(waypoints), _fields(between), strict=True):
+        batch = KinematicsBatch(
+            *(np.empty((len(seg), *w.shape[1:])) for w in batch_fields(waypoints))
+        )
+        for whole, w, b in zip(
+            batch_fields(batch), batch_fields(waypoints), batch_fields(between), strict=True
+        ):
             whole[at_waypoint], whole[inner] = w, b
         t1 = time.perf_counter()
         env_req = self._env_required(batch, seg + alpha)
@@ -266,8 +241,8 @@ class TrajectoryConstraints:
         np.maximum.at(per_pair, (self_a.config, self.self_collision.key_group[self_a.key]), slf)
         per_group = np.stack(
             [
-                _largest(per_link, c.map_rows).sum(axis=1),
-                _largest(per_pair, c.self_rows).sum(axis=1),
+                largest(per_link, c.map_rows).sum(axis=1),
+                largest(per_pair, c.self_rows).sum(axis=1),
             ],
             axis=1,
         )
@@ -324,7 +299,7 @@ class TrajectoryConstraints:
         env_rows = self._env_rows(traj, ev, mu, slots[0])
         self_rows = self._self_rows(traj, ev, mu, slots[1])
         watch.fk += time.perf_counter() - t0
-        return [env_rows, self_rows, self._step_rows()]
+        return [env_rows, self_rows, step_rows(self.cfg.n_steps, self.robot.dof, self.cfg.max_step)]
 
     def _env_rows(self, traj: np.ndarray, ev: Evaluation, mu: float, links: int) -> PenaltyRows:
         """value + grad . (q(m) - q0(m)) + s >= required for the `rows_per_link` (configuration,
@@ -337,13 +312,13 @@ class TrajectoryConstraints:
         inner[1:-1] = True
         m, k = np.nonzero((slack < c.margin) & inner[:, None])
         link = ev.seg[m] * len(self._moving_links) + self._moving_link_of[k]
-        keep = _least_slack(slack[m, k], link, per)
+        keep = least_slack(slack[m, k], link, per)
         m, k, link = m[keep], k[keep], link[keep]
-        rank = _rank(link)
+        rank = group_rank(link)
         best = np.flatnonzero(rank == 0)
-        chosen = best[_least_slack(slack[m[best], k[best]], ev.seg[m[best]], links)]
+        chosen = best[least_slack(slack[m[best], k[best]], ev.seg[m[best]], links)]
         slot = np.full(link.max(initial=-1) + 1, -1)
-        slot[link[chosen]] = _rank(ev.seg[m[chosen]])
+        slot[link[chosen]] = group_rank(ev.seg[m[chosen]])
         keep = slot[link] >= 0
         m, k, link, rank = m[keep], k[keep], link[keep], rank[keep]
         normal = ev.env_grad[m, k]
@@ -378,13 +353,11 @@ class TrajectoryConstraints:
         (index,) = np.nonzero(slack < c.margin)
         t = ev.self_a.config[index]
         index = index[
-            _least_slack(
-                slack[index], t * self._pair_groups + sc.key_group[ev.self_a.key[index]], 1
-            )
+            least_slack(slack[index], t * self._pair_groups + sc.key_group[ev.self_a.key[index]], 1)
         ]
-        index = index[_least_slack(slack[index], ev.self_a.config[index], per)]
-        a = SelfContacts(*(x[index] for x in _fields(ev.self_a)))
-        b = SelfContacts(*(x[index] for x in _fields(ev.self_b)))
+        index = index[least_slack(slack[index], ev.self_a.config[index], per)]
+        a = SelfContacts(*(x[index] for x in batch_fields(ev.self_a)))
+        b = SelfContacts(*(x[index] for x in batch_fields(ev.self_b)))
         step = b.relative - a.relative
         length = np.linalg.norm(step, axis=1, keepdims=True)
         direction = np.where(ev.self_swept[index, None], step / np.maximum(length, 1e-12), 0.0)
@@ -398,7 +371,7 @@ class TrajectoryConstraints:
         grad_a = 0.5 * (sc.rows(ev.waypoints, a) + along_a)
         grad_b = 0.5 * (sc.rows(ev.waypoints, b) - along_b)
         t = a.config
-        row = t * per + _rank(t)
+        row = t * per + group_rank(t)
         n, dof = c.n_steps * per, self.robot.dof
         coef = np.zeros((n, 2, dof))
         coef[row, 0], coef[row, 1] = grad_a, grad_b
@@ -423,43 +396,3 @@ class TrajectoryConstraints:
         linearisation error does not leave a result violating by a hair (the body fields'
         gradients jump at voxel faces)."""
         return required + 0.5 * self.cfg.constraint_tol
-
-    def _step_rows(self) -> PenaltyRows:
-        """-max_step <= q_{t+1} - q_t <= max_step per joint, as hard rows."""
-        T, dof, ms = self.cfg.n_steps, self.robot.dof, self.cfg.max_step
-        t = np.repeat(np.arange(T), dof)
-        eye = np.tile(np.eye(dof), (T, 1))
-        n = T * dof
-        coef = np.stack([-eye, eye], axis=1)
-        return PenaltyRows(
-            waypoint=np.stack([t, t + 1], 1),
-            coef=coef,
-            lower=np.full(n, -ms),
-            upper=np.full(n, ms),
-            slack=np.full(n, -1),
-            sign=np.ones(n),
-            weight=np.zeros(0),
-            support=coef != 0,
-        )
-
-
-def _largest(values: np.ndarray, count: int) -> np.ndarray:
-    """The `count` largest entries of each row of values (n, m), or all of them if fewer."""
-    if values.shape[1] <= count:
-        return values
-    return -np.partition(-values, count - 1, axis=1)[:, :count]
-
-
-def _least_slack(slack: np.ndarray, group: np.ndarray, count: int) -> np.ndarray:
-    """Indices of the `count` entries with the least slack in each group (an integer key per
-    entry), ordered by group and then slack."""
-    order = np.lexsort((slack, group))
-    return order[_rank(group[order]) < count]
-
-
-def _rank(group: np.ndarray) -> np.ndarray:
-    """Position of each entry among the entries of its group, for entries sorted by group."""
-    first = np.ones(len(group), dtype=bool)
-    first[1:] = group[1:] != group[:-1]
-    start = np.maximum.accumulate(np.where(first, np.arange(len(group)), 0))
-    return np.arange(len(group)) - start

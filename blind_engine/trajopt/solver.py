@@ -21,9 +21,10 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.frames import FrameKinematics
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.trajopt.config import INITS, TrajOptCfg
-from blind_engine.trajopt.constraints import Evaluation, TrajectoryConstraints
+from blind_engine.trajopt.constraints import TrajectoryConstraints
 from blind_engine.trajopt.qp import PenaltyRows, TrajectoryQP, smoothness
 from blind_engine.trajopt.result import Profile, Stop, Stopwatch, TrajOptResult
+from blind_engine.trajopt.rows import Evaluation
 from blind_engine.trajopt.sampled import along_path, sampled_path
 
 

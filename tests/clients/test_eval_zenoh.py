@@ -100,7 +100,8 @@ def test_records_of_an_in_process_evaluation_are_not_resumed(tmp_path: Path) -> 
     record = {"task": episode.task, "method": episode.method, "variation": episode.variation}
     record |= {"run": episode.run, "seed": episode.seed, "features": cfg.features}
     cfg.out.mkdir()
-    (cfg.out / RECORDS_FILE).write_text(json.dumps({**record, "budget": cfg.budget}) + "\n")
+    record |= {"budget": cfg.budget, "graphs": cfg.graphs}
+    (cfg.out / RECORDS_FILE).write_text(json.dumps(record) + "\n")
     with pytest.raises(ValueError, match="in-process records"):
         run_zenoh_evaluation(cfg, ZenohEvalCfg())
     assert not (cfg.out / "logs").exists(), "services started for a refused evaluation"

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from blind_engine.loop.critique import Accept, Candidate, Critique
+from blind_engine.loop.episode import BlindCfg
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
@@ -142,7 +143,23 @@ def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate) -> None:
         efforts.append(result.teaching_effort)
         first = result.records[0]
         assert first.labels is not None and not all(first.labels) and first.learning_time < 1.0
+        assert all(r.log_safe is not None for r in result.records), "not the segment likelihood"
     assert np.median(efforts) <= 3 and max(efforts) < 20 // 2, efforts
+
+
+def test_blind_paper_learns_with_the_papers_likelihood_on_the_same_loop(hot_plate) -> None:
+    """The ablation row: BLIND's loop, but BIRL with Sec. V-B's likelihood (reward weights, no
+    probability that a path is safe), whatever BlindCfg.likelihood says."""
+    scene, world, problem = hot_plate
+    cfg = MethodCfg(blind=BlindCfg(budget=3))
+    result = make_method("blind_paper", cfg).run(
+        world, problem, TruthCritic(scene), np.random.default_rng(0)
+    )
+    assert result.method == "blind_paper" and result.records
+    assert all(r.log_safe is None for r in result.records)
+    assert result.records[0].labels is not None, "the first candidate hit nothing to learn from"
+    if len(result.records) > 1:
+        assert result.records[1].weights is not None and np.any(result.records[1].weights != 0)
 
 
 @pytest.mark.slow
