@@ -11,10 +11,15 @@ import argparse
 import json
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from clients.eval_plan import EvalCfg
 
 #: the parts of a BLIND iteration, as the records name their CPU seconds
 SPLIT: dict[str, str] = {
@@ -24,23 +29,34 @@ SPLIT: dict[str, str] = {
 }
 
 
-def bench_task(task: str, variations: int, seed: int) -> dict[str, Any]:
-    """Plan each variation's G_exp and run a BLIND episode on it; the task's figures."""
-    from clients.eval_plan import EvalCfg, graph_key, plan_episodes
-    from clients.eval_worlds import build_experience_file
-    from clients.evaluation import run_episode
+@contextmanager
+def bench_evaluation(
+    task: str, variations: int, seed: int, methods: tuple[str, ...]
+) -> Iterator[EvalCfg]:
+    """An evaluation of `methods` on the task's variations 0..N-1 (one run each, in this
+    process), its experience graphs kept in a temporary folder for the benchmark's life."""
+    from clients.eval_plan import EvalCfg
 
     with tempfile.TemporaryDirectory(prefix="blind-bench-") as folder:
-        cfg = EvalCfg(
+        yield EvalCfg(
             out=Path(folder),
             tasks=(task,),
-            methods=("blind",),
+            methods=methods,
             variations=tuple(range(variations)),
             runs=1,
             workers=1,
             seed=seed,
             progress=False,
         )
+
+
+def bench_task(task: str, variations: int, seed: int) -> dict[str, Any]:
+    """Plan each variation's G_exp and run a BLIND episode on it; the task's figures."""
+    from clients.eval_plan import graph_key, plan_episodes
+    from clients.eval_worlds import build_experience_file
+    from clients.evaluation import run_episode
+
+    with bench_evaluation(task, variations, seed, ("blind",)) as cfg:
         graphs, iterations, episode_wall, efforts = [], [], 0.0, []
         for episode in plan_episodes(cfg):
             t0 = time.process_time()

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from clients import bench_blind, bench_sessions, bench_transport
+from clients import bench_blind, bench_posterior, bench_sessions, bench_transport
 
 #: methods of `blind bench trajopt`, in the order they are printed
 METHODS: tuple[str, ...] = (
@@ -256,5 +256,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     trajopt.add_argument("--json", action="store_true", help="one JSON object on stdout")
     trajopt.set_defaults(func=bench_trajopt)
     bench_blind.register(commands)
+    bench_posterior.register(commands)
     bench_transport.register(commands)
     bench_sessions.register(commands)

@@ -5,9 +5,25 @@ dataclass)."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 
 from services.wire import ID_PATTERN
 from services.zenoh_config import ANY_LOOPBACK, DEFAULT_ENDPOINT, ZenohCfg
+
+
+def parse_names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
+    """Comma-separated names, each one of `allowed`, or `all` for every one of them."""
+    if text.strip() == "all":
+        return tuple(allowed)
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in allowed]
+    if not names or unknown:
+        raise ValueError(
+            f"unknown {what} {unknown or text!r}; choose from {', '.join(allowed)} or 'all'"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"{what} {text!r} names one more than once")
+    return names
 
 
 def given(args: argparse.Namespace, **fields: str) -> dict[str, object]:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from clients.cli_args import parse_names
 
 if TYPE_CHECKING:
     from clients.eval_pool import Engine
@@ -40,21 +41,6 @@ def parse_variations(text: str) -> tuple[int, ...]:
         twice = sorted({v for v in out if out.count(v) > 1})
         raise ValueError(f"--variations {text!r} names variations {twice} more than once")
     return tuple(sorted(out))
-
-
-def parse_names(text: str, allowed: Sequence[str], what: str) -> tuple[str, ...]:
-    """Comma-separated names, each one of `allowed`, or `all` for every one of them."""
-    if text.strip() == "all":
-        return tuple(allowed)
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in allowed]
-    if not names or unknown:
-        raise ValueError(
-            f"unknown {what} {unknown or text!r}; choose from {', '.join(allowed)} or 'all'"
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"{what} {text!r} names one more than once")
-    return names
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

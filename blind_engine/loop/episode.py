@@ -249,10 +249,10 @@ class BlindEpisode:
                 f"(done={self.done}, pending={self._pending is not None})"
             )
         t0 = time.process_time()
-        if hasattr(self.learner, "sample_rewards"):
+        if self._posterior:
             path, motion, notes = self._posterior_candidate()
         else:
-            path = bellman_ford_path(self.model, self.learner.reward(self.rng))
+            path = self.next_path()
             t1 = time.process_time()
             motion = self.follower.follow(self.model, path, self.rng)
             notes = {"guidance_time": t1 - t0, "planning_time": time.process_time() - t1}
@@ -264,6 +264,19 @@ class BlindEpisode:
         )
         self._pending = (candidate, path, motion, notes)
         return candidate
+
+    @property
+    def _posterior(self) -> bool:
+        """Whether the learner has posterior samples to rank paths by (PosteriorLearner)."""
+        return hasattr(self.learner, "sample_rewards")
+
+    def next_path(self) -> tuple[int, ...]:
+        """The guidance path GuidanceSearch picks from what has been learned so far (under a
+        posterior the top-ranked one, before any growth of G_exp), without planning its
+        motion."""
+        if self._posterior:
+            return ranked_paths(self.model, self.learner)[0].path
+        return bellman_ford_path(self.model, self.learner.reward(self.rng))
 
     def _posterior_candidate(self) -> tuple[tuple[int, ...], Motion, dict]:
         """Active choice under a posterior: paths ranked by their probability that every segment

@@ -125,6 +125,14 @@ class LoopMethod:
         self, world: World, problem: Problem, critic: Critic, rng: np.random.Generator
     ) -> EpisodeResult:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
+        episode = self.episode(world, problem, rng)
+        return episode if isinstance(episode, EpisodeResult) else episode.run(critic)
+
+    def episode(
+        self, world: World, problem: Problem, rng: np.random.Generator
+    ) -> BlindEpisode | EpisodeResult:
+        """The loop ready to run, with a fresh learner (planning G_exp if the problem has none),
+        or the result of a world where no G_exp can be planned."""
         _check_world(world, self.cfg)
         c = self.cfg.blind
         graph = None
@@ -157,8 +165,7 @@ class LoopMethod:
             learner = PenaltyLearner(model, c.penalty)
         else:
             learner = RandomLearner(model, c.birl.bound)
-        episode = BlindEpisode(model, follower, learner, c, rng, self.name, grower)
-        return episode.run(critic)
+        return BlindEpisode(model, follower, learner, c, rng, self.name, grower)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from clients.cli import main as cli_main
-from clients.eval_cmd import parse_names, parse_variations
+from clients.cli_args import parse_names
+from clients.eval_cmd import parse_variations
 from clients.eval_plan import (
     EvalCfg,
     episode_seed,
