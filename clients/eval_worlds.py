@@ -105,6 +105,7 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
         graph, path, content = None, no_experience_path(cfg, key), str(err).encode()
     else:
         content = graph.to_npz_bytes()
+    build_time = time.perf_counter() - start
     partial = path.with_suffix(f".{os.getpid()}.part")
     partial.write_bytes(content)
     partial.replace(path)
@@ -113,11 +114,18 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
         "variation": variation,
         "run": run,
         "seed": seed,
-        "build_time": time.perf_counter() - start,
+        "build_time": build_time,
         "world_time": world.prepare_time,
         "nodes": 0 if graph is None else len(graph.configs),
         "trajectories": 0 if graph is None else len(graph.trajectories),
+        "safe_trajectories": 0 if graph is None else safe_trajectories(world, graph),
     }
+
+
+def safe_trajectories(world: PreparedWorld, graph: ExperienceGraph) -> int:
+    """How many of G_exp's trajectories the oracle would accept as they are (no contact along
+    any segment): none means the graph holds no path known to be safe, whatever is learned."""
+    return sum(not any(world.truth.check_trajectory(t)) for t in graph.trajectories)
 
 
 @lru_cache(maxsize=4)

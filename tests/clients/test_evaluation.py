@@ -183,6 +183,10 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
     }
     assert "| Graph (BLIND) |" in (out / "table1.md").read_text()
     assert "| TRAJOPT | n/a |" in (out / "table2.md").read_text()
+    (graph,) = [json.loads(line) for line in (out / "experience.jsonl").read_text().splitlines()]
+    # the nominal Box: TrajOpt on the observed map passes through the unsensed lid in some
+    # trajectories of G_exp and not in others
+    assert 0 < graph["safe_trajectories"] < graph["trajectories"], graph
 
 
 def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_path) -> None:
