@@ -24,6 +24,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from blind_engine.robot.spec import RobotSpec
 from blind_engine.trajopt.config import SamplingCfg
 from blind_engine.trajopt.constraints import TrajectoryConstraints
 
@@ -70,6 +71,17 @@ class _Checker:
         )
 
 
+def joint_space(robot: RobotSpec) -> ob.RealVectorStateSpace:
+    """OMPL's space of the planning group's joint values, bounded by its limits."""
+    space = ob.RealVectorStateSpace(robot.dof)
+    bounds = ob.RealVectorBounds(robot.dof)
+    for i in range(robot.dof):
+        bounds.setLow(i, float(robot.lower[i]))
+        bounds.setHigh(i, float(robot.upper[i]))
+    space.setBounds(bounds)
+    return space
+
+
 def sampled_path(
     constraints: TrajectoryConstraints,
     start: np.ndarray,
@@ -81,12 +93,7 @@ def sampled_path(
     for them (`TrajectoryConstraints.prepare`): the path's vertices (n, dof), or None if none
     was found within the time limit."""
     robot = constraints.robot
-    space = ob.RealVectorStateSpace(robot.dof)
-    bounds = ob.RealVectorBounds(robot.dof)
-    for i in range(robot.dof):
-        bounds.setLow(i, float(robot.lower[i]))
-        bounds.setHigh(i, float(robot.upper[i]))
-    space.setBounds(bounds)
+    space = joint_space(robot)
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)  # reseeding after the first planner logs an error by design
     try:

@@ -14,6 +14,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from blind_engine.trajopt.sampled import joint_space
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import N_VARIATIONS, make_scene
 
@@ -30,12 +31,7 @@ RESOLUTION = 0.005
 def plan(truth: GroundTruth, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
     """A joint path (n, 8) from start to goal that `check_trajectory` passes, or None."""
     robot = truth.robot
-    space = ob.RealVectorStateSpace(robot.dof)
-    bounds = ob.RealVectorBounds(robot.dof)
-    for i in range(robot.dof):
-        bounds.setLow(i, float(robot.lower[i]))
-        bounds.setHigh(i, float(robot.upper[i]))
-    space.setBounds(bounds)
+    space = joint_space(robot)
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(
         lambda state: truth.is_free(np.array([state[i] for i in range(robot.dof)]))
