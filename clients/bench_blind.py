@@ -1,8 +1,9 @@
 """`blind bench blind`: what one BLIND iteration and one experience graph cost, in CPU time.
 
-Each variation's G_exp is planned as the evaluation plans it (its first run's seed), then one
-BLIND episode runs on it with the oracle critic, in this process, one after another; the
-iterations' CPU times (guidance search, BIRL, Guided TrajOpt) come from the episode's records.
+Each variation's G_exp is planned as the evaluation plans it (its first run's seed; its CPU time
+is the planning alone), then one BLIND episode runs on it with the oracle critic, in this
+process, one after another; the iterations' CPU times (guidance search, BIRL on the critiqued
+ones, Guided TrajOpt) come from the episode's records.
 """
 
 from __future__ import annotations
@@ -59,9 +60,7 @@ def bench_task(task: str, variations: int, seed: int) -> dict[str, Any]:
     with bench_evaluation(task, variations, seed, ("blind",)) as cfg:
         graphs, iterations, episode_wall, efforts = [], [], 0.0, []
         for episode in plan_episodes(cfg):
-            t0 = time.process_time()
-            build_experience_file(graph_key(cfg, episode), cfg)
-            graphs.append(time.process_time() - t0)
+            graphs.append(build_experience_file(graph_key(cfg, episode), cfg)["build_cpu_time"])
             t0 = time.perf_counter()
             record = run_episode(episode, cfg)
             episode_wall += time.perf_counter() - t0
@@ -73,7 +72,12 @@ def bench_task(task: str, variations: int, seed: int) -> dict[str, Any]:
                 flush=True,
             )
     totals = [sum(it[name] for name in SPLIT.values()) for it in iterations]
-    split = {part: float(np.median([it[key] for it in iterations])) for part, key in SPLIT.items()}
+    # BIRL runs only on critiqued iterations; its median is over those
+    critiqued = [it for it in iterations if it["labels"] is not None] or [{"learning_time": 0.0}]
+    split = {
+        part: float(np.median([it[key] for it in (critiqued if part == "birl" else iterations)]))
+        for part, key in SPLIT.items()
+    }
     return {
         "iteration_median_cpu_s": float(np.median(totals)),
         "iteration_p90_cpu_s": float(np.percentile(totals, 90)),

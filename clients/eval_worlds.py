@@ -94,7 +94,7 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
     task, variation, run = key
     world = prepare_world(task, variation)
     seed = world_seed(cfg.seed, task, variation, run)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     path = experience_path(cfg, key)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -105,7 +105,7 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
         graph, path, content = None, no_experience_path(cfg, key), str(err).encode()
     else:
         content = graph.to_npz_bytes()
-    build_time = time.perf_counter() - start
+    build_time, build_cpu_time = time.perf_counter() - start, time.process_time() - start_cpu
     partial = path.with_suffix(f".{os.getpid()}.part")
     partial.write_bytes(content)
     partial.replace(path)
@@ -115,6 +115,7 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
         "run": run,
         "seed": seed,
         "build_time": build_time,
+        "build_cpu_time": build_cpu_time,
         "world_time": world.prepare_time,
         "nodes": 0 if graph is None else len(graph.configs),
         "trajectories": 0 if graph is None else len(graph.trajectories),
