@@ -187,7 +187,7 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
     # the nominal Box: TrajOpt on the observed map passes through the unsensed lid in some
     # trajectories of G_exp and not in others
     assert 0 < graph["safe_trajectories"] < graph["trajectories"], graph
-    assert 0 < graph["build_cpu_time"] and 0 < graph["build_time"], graph
+    assert graph["build_cpu_time"] > 0 and graph["build_time"] > 0, graph
 
 
 def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_path) -> None:
