@@ -22,6 +22,10 @@ import numpy as np
 if TYPE_CHECKING:
     from clients.eval_plan import EvalCfg
 
+#: the tasks the benchmarks run on by default and accept (`sim_scenes.scene.TASK_NAMES` would
+#: cost every `blind` command ~0.4 s of start-up to import for its argument parser)
+BENCH_TASKS: tuple[str, ...] = ("box", "stove")
+
 #: the parts of a BLIND iteration, as the records name their CPU seconds
 SPLIT: dict[str, str] = {
     "guidance": "guidance_time",
@@ -110,7 +114,7 @@ def table(results: dict[str, dict[str, Any]]) -> str:
 
 def bench_blind(args: argparse.Namespace) -> int:
     """`blind bench blind`: print the figures (and, with --json, one JSON line last)."""
-    tasks = (args.task,) if args.task else ("box", "stove")
+    tasks = (args.task,) if args.task else BENCH_TASKS
     results = {task: bench_task(task, args.variations, args.seed) for task in tasks}
     print(table(results), flush=True)
     if args.json:
@@ -123,7 +127,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser(
         "blind", help="CPU time of a BLIND iteration (and its parts) and of an experience graph"
     )
-    parser.add_argument("--task", choices=("box", "stove"), default=None, help="default: both")
+    parser.add_argument("--task", choices=BENCH_TASKS, default=None, help="default: all")
     parser.add_argument("--variations", type=int, default=5, help="variations 0..N-1")
     parser.add_argument("--seed", type=int, default=0, help="the evaluation's base seed")
     parser.add_argument("--json", action="store_true", help="the figures as JSON, last line")

@@ -195,7 +195,7 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
 
 def bench_trajopt(args: argparse.Namespace) -> int:
     """Run the TrajOpt benchmark over the chosen tasks and variations; print or emit JSON."""
-    tasks = [args.task] if args.task else ["box", "stove"]
+    tasks = [args.task] if args.task else list(bench_blind.BENCH_TASKS)
     report: dict[str, dict[str, Any]] = {}
     for task in tasks:
         runs = []
@@ -250,7 +250,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("bench", help="benchmarks of the planner's parts")
     commands = parser.add_subparsers(dest="bench_command", required=True, metavar="BENCHMARK")
     trajopt = commands.add_parser("trajopt", help="TrajOpt and Guided TrajOpt on observed maps")
-    trajopt.add_argument("--task", choices=("box", "stove"), default=None, help="default: both")
+    trajopt.add_argument(
+        "--task", choices=bench_blind.BENCH_TASKS, default=None, help="default: all"
+    )
     trajopt.add_argument("--variations", type=int, default=20, help="variations 0..N-1")
     trajopt.add_argument("--seed", type=int, default=0, help="seed of the random initialisations")
     trajopt.add_argument("--json", action="store_true", help="one JSON object on stdout")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from clients.bench_blind import bench_evaluation
+from clients.bench_blind import BENCH_TASKS, bench_evaluation
 
 #: methods whose posteriors are compared by default
 METHODS: tuple[str, ...] = ("blind", "blind_paper")
@@ -112,7 +112,7 @@ def bench_posterior(args: argparse.Namespace) -> int:
     from clients.cli_args import parse_names
 
     methods = tuple(parse_names(args.methods, METHOD_NAMES, "method"))
-    tasks = (args.task,) if args.task else ("box", "stove")
+    tasks = (args.task,) if args.task else BENCH_TASKS
     results = {t: bench_task(t, args.variations, args.seeds, methods) for t in tasks}
     print(f"{'task':<7}{'method':<14}{'critiques':>10}{'agreement':>11}{'unanimous':>11}")
     for task, by_method in results.items():
@@ -130,7 +130,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser(
         "posterior", help="whether the same critiques give the same next path under other seeds"
     )
-    parser.add_argument("--task", choices=("box", "stove"), default=None, help="default: both")
+    parser.add_argument("--task", choices=BENCH_TASKS, default=None, help="default: all")
     parser.add_argument("--variations", type=int, default=5, help="variations 0..N-1")
     parser.add_argument("--seeds", type=int, default=5, help="fresh learners per critique")
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")
