@@ -167,17 +167,19 @@ class TrajectoryConstraints:
         return np.minimum(np.minimum(required, end[0] + rate * away), end[1] + rate * back)
 
     def _env_required(self, batch: KinematicsBatch, from_start: np.ndarray) -> np.ndarray:
-        """Required map distance per configuration and moving sphere, (M, S'): d_s grown by half
-        the sphere's displacement to its neighbouring configurations, so that by the field's
-        1-Lipschitz bound the sphere keeps d_s along the whole motion between checked
-        configurations, not only at them (continuous collision checking with swept spheres);
-        capped near an endpoint by the line rising from that endpoint's own distance."""
+        """Required map distance per configuration and moving sphere, (M, S'): d_s, or half the
+        sphere's displacement to its neighbouring configurations where that is more, so that by
+        the field's 1-Lipschitz bound no sphere touches the map between checked configurations
+        (continuous collision checking with swept spheres); capped near an endpoint by the line
+        rising from that endpoint's own distance. Demanding d_s plus the half displacement
+        (d_s along the whole motion) left 6 of 20 full-world Stove problems unsolved, against
+        2 of 20 this way."""
         c = self.cfg
         centres = batch.centres[:, self._moving]
         step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
         moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
         moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
-        swept = c.safe_distance + 0.5 * moved
+        swept = np.maximum(c.safe_distance, 0.5 * moved)
         return self._relaxed(swept, c.safe_distance, self._end_env, from_start[:, None])
 
     def _self_segments(

@@ -127,6 +127,30 @@ def test_links_nearly_touching_at_the_start_may_not_get_closer(geometry: RobotGe
         np.testing.assert_allclose(ev.self_clear[mine], bound)
 
 
+def test_map_requirement_covers_the_motion_between_checked_configurations(
+    geometry: RobotGeometry,
+) -> None:
+    """With too few checked configurations for a long motion (max_substeps 0), each moving
+    sphere must keep d_s, or half its displacement to a neighbouring configuration where that
+    is more: by the field's 1-Lipschitz bound no sphere then touches the map between them."""
+    cfg = TrajOptCfg(substeps=0, max_substeps=0)
+    start = np.array([0.1, -1.2, 1.2, -0.6, -1.4, 0.7, 0.0, -0.5])
+    goal = np.array([0.386, 1.2, -0.3, 1.2, 1.4, -0.8, 1.7, 1.1])
+    constraints = TrajOpt(geometry, DistanceField(walls.wall_grid()), cfg).constraints
+    constraints.prepare(start, goal)
+    ev = constraints.evaluate(np.linspace(start, goal, cfg.n_steps + 1))
+    centres = ev.batch.centres[:, constraints._moving]
+    step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
+    middle = slice(3, cfg.n_steps - 3)  # beyond the endpoints' relaxation
+    required = ev.env_req[middle]
+    assert step[middle].max() > 2 * cfg.safe_distance, "the motion should outrun d_s"
+    np.testing.assert_array_less(cfg.safe_distance - 1e-12, required)
+    np.testing.assert_array_less(step[middle] - 1e-12, required + ev.env_req[4 : cfg.n_steps - 2])
+    np.testing.assert_allclose(
+        required, np.maximum(cfg.safe_distance, 0.5 * np.maximum(step[2:-4], step[middle]))
+    )
+
+
 def test_self_contact_between_waypoints_is_a_violation(geometry: RobotGeometry) -> None:
     """Two waypoints whose fingers clear the base by 1-3 cm, with the fingers 2.5 cm inside it
     halfway (a Stove TRAJOPT solution): the motion between them violates self_distance."""
