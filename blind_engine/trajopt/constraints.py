@@ -1,10 +1,10 @@
 """The collision constraints (1c) of TrajOpt over a whole trajectory, evaluated and linearised.
 
 Each moving robot sphere keeps d_s from the observed map at every waypoint and at interpolated
-configurations between waypoints, with a margin of half its motion to the neighbouring ones
-(swept spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves
-far get more interpolated configurations, so that the margin stays small however long the step
-(a margin fixed while linearising would otherwise demand clearance a long step cannot have,
+configurations between waypoints, and at least half its motion to the neighbouring ones (swept
+spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves far
+get more interpolated configurations, so that this stays below d_s however long the step (a
+margin fixed while linearising would otherwise demand clearance a long step cannot have,
 measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` along
 each segment, bounded from its two waypoints alone: a contact distance f is 1-Lipschitz in the
 relative position of its two points, so along a segment over which that position moves by L it
