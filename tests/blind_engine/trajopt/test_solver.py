@@ -140,14 +140,16 @@ def test_map_requirement_covers_the_motion_between_checked_configurations(
     constraints.prepare(start, goal)
     ev = constraints.evaluate(np.linspace(start, goal, cfg.n_steps + 1))
     centres = ev.batch.centres[:, constraints._moving]
-    step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
-    middle = slice(3, cfg.n_steps - 3)  # beyond the endpoints' relaxation
-    required = ev.env_req[middle]
-    assert step[middle].max() > 2 * cfg.safe_distance, "the motion should outrun d_s"
+    step = np.linalg.norm(np.diff(centres, axis=0), axis=2)  # step[i]: configuration i to i + 1
+    n = cfg.n_steps
+    middle = slice(3, n - 3)  # configurations beyond the endpoints' relaxation
+    required, next_required = ev.env_req[middle], ev.env_req[4 : n - 2]
+    into, out_of = step[2 : n - 4], step[middle]
+    assert out_of.max() > 2 * cfg.safe_distance, "the motion should outrun d_s"
     np.testing.assert_array_less(cfg.safe_distance - 1e-12, required)
-    np.testing.assert_array_less(step[middle] - 1e-12, required + ev.env_req[4 : cfg.n_steps - 2])
+    np.testing.assert_array_less(out_of - 1e-12, required + next_required)
     np.testing.assert_allclose(
-        required, np.maximum(cfg.safe_distance, 0.5 * np.maximum(step[2:-4], step[middle]))
+        required, np.maximum(cfg.safe_distance, 0.5 * np.maximum(into, out_of))
     )
 
 
