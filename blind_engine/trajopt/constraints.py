@@ -3,13 +3,12 @@
 Each moving robot sphere keeps d_s from the observed map at every waypoint and at interpolated
 configurations between waypoints, and at least half its motion to the neighbouring ones (swept
 spheres, so that nothing tunnels through a thin wall). Segments along which a sphere moves far
-get more interpolated configurations (up to `max_substeps`), so that d_s is what binds however
-long the step (a margin fixed while linearising would otherwise demand clearance a long step
-cannot have, measured on Stove: 0.094 m in a 0.044 m slot). Links that may collide keep
-`self_distance` along each segment, bounded from its two waypoints alone: a contact distance f
-is 1-Lipschitz in the relative position of its two points, so along a segment over which that
-position moves by L it stays above (f_a + f_b - L) / 2, the segment's clearance bound (its
-linearisation includes L's).
+get more interpolated configurations (up to `max_substeps`), so that d_s is what binds (a
+margin fixed while linearising would otherwise demand clearance a long step cannot have, on
+Stove 0.094 m in a 0.044 m slot). Links that may collide keep `self_distance` along each
+segment, bounded from its two waypoints alone: a contact distance f is 1-Lipschitz in the
+relative position of its two points, so along a segment over which that position moves by L it
+stays above (f_a + f_b - L) / 2, the segment's clearance bound (its linearisation includes L's).
 All configurations are handled at once: one batched kinematics call, one distance-field query,
 one self-collision query per evaluation; distances come from the fields' tables except within
 `exact_band` of their requirement.
