@@ -23,7 +23,7 @@ from clients.evaluation import run_planned
 
 #: episode fields that must be equal, in the order a difference is looked for (those a record
 #: lacks, e.g. `end` in records made before it existed, are skipped)
-EPISODE_FIELDS: tuple[str, ...] = ("success", "end", "status", "teaching_effort")
+EPISODE_FIELDS: tuple[str, ...] = ("success", "end", "status", "teaching_effort", "fallback")
 #: per-iteration fields that must be equal (those a record lacks, e.g. over zenoh, are skipped)
 ITERATION_FIELDS: tuple[str, ...] = (
     "path",

@@ -156,6 +156,15 @@ def table_notes(
     features = sorted({str(r["features"]) for r in records})
     budgets = sorted({int(r["budget"]) for r in records})
     protocols = sorted({r.get("graphs", "shared") for r in records})
+    fallbacks = Counter(r["task"] for r in records if r.get("fallback"))
+    on_grid = (
+        [
+            "Graph methods' episodes on the workspace grid, in worlds where no G_exp could be "
+            "planned: " + ", ".join(f"{task} {n}" for task, n in sorted(fallbacks.items())) + "."
+        ]
+        if fallbacks
+        else []
+    )
     return [
         "Teaching effort: candidates shown until approval; a failed episode is counted at the "
         f"query budget ({', '.join(map(str, budgets))}). Success rate: share of episodes whose "
@@ -165,6 +174,7 @@ def table_notes(
         f"Episodes per cell: {', '.join(map(str, episodes))}. Features: {', '.join(features)}. "
         f"Experience graphs: {'; '.join(GRAPH_PROTOCOL_NOTES[p] for p in protocols)}. "
         "The paper's figures are in parentheses.",
+        *on_grid,
     ]
 
 

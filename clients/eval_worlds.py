@@ -46,11 +46,21 @@ class PreparedWorld:
     #: seconds the preparation took
     prepare_time: float
 
-    def problem(self, experience: ExperienceGraph | None = None) -> Problem:
-        """The world's planning problem, with a G_exp planned in it earlier or none."""
+    def problem(
+        self, experience: ExperienceGraph | None = None, no_experience: str | None = None
+    ) -> Problem:
+        """The world's planning problem, with a G_exp planned in it earlier (or why none can
+        be) or neither."""
         s = self.scene
         return Problem(
-            s.start_q, s.goal_q, s.start_pose, s.goal_pose, self.grid, s.planning, experience
+            s.start_q,
+            s.goal_q,
+            s.start_pose,
+            s.goal_pose,
+            self.grid,
+            s.planning,
+            experience,
+            no_experience,
         )
 
 

@@ -15,10 +15,7 @@ from tqdm import tqdm
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.loop.episode import IterationRecord
 from blind_engine.methods.models import method_task_model
-from blind_engine.methods.registry import (
-    make_method,
-    no_experience_result,
-)
+from blind_engine.methods.registry import make_method
 from blind_engine.task.model import TaskModel
 from clients.eval_plan import (
     RECORDS_FILE,
@@ -110,11 +107,8 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
     scene = world.scene
     critic = VerdictLog(OracleCritic(world.truth, scene.goal_q, cfg.goal_tolerance))
     start = time.perf_counter()
-    if reason is None:
-        rng = np.random.default_rng(episode.seed)
-        result = method.run(world.planning, world.problem(graph), critic, rng)
-    else:
-        result = no_experience_result(episode.method, mcfg, reason)
+    rng = np.random.default_rng(episode.seed)
+    result = method.run(world.planning, world.problem(graph, reason), critic, rng)
     wall_time = time.perf_counter() - start
     record: dict[str, Any] = {
         "task": episode.task,
@@ -135,6 +129,7 @@ def run_episode(episode: Episode, cfg: EvalCfg) -> dict[str, Any]:
             _iteration(r, v) for r, v in zip(result.records, critic.entries, strict=True)
         ],
         "trajectory": _jsonable(result.trajectory),
+        "fallback": result.fallback,
     }
     if episode.method == "blind" and graph is not None and result.records:
         weights = result.records[-1].weights

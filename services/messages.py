@@ -238,7 +238,6 @@ class SessionEnd(StrEnum):
     ACCEPTED = "accepted"
     BUDGET_SPENT = "budget spent"
     REJECTED = "rejected"
-    NO_EXPERIENCE = "no experience graph"
     #: the method raised in the session worker
     PLANNING_FAILED = "planning failed"
     #: the session worker process died, and again after every restart allowed

@@ -72,7 +72,7 @@ def session_worker(
         from blind_engine.methods.config import MethodCfg
         from blind_engine.methods.experience import plan_experience
         from blind_engine.methods.problem import Problem
-        from blind_engine.methods.registry import make_method, no_experience_result
+        from blind_engine.methods.registry import make_method
         from blind_engine.methods.world import World
         from blind_engine.task.experience import ExperienceGraph, NoExperienceError
         from services.scene_messages import task_settings
@@ -91,7 +91,6 @@ def session_worker(
         posed = Problem(
             task.start_q, task.goal_q, task.start_pose, task.goal_pose, grid, task_settings(task)
         )
-        graph = None
         if method.uses_experience:
             conn.send(("experience?", None))
             experience: Experience = conn.recv()
@@ -102,17 +101,11 @@ def session_worker(
                 except NoExperienceError as err:
                     experience = str(err)
                 conn.send(("experience", experience))
-            if isinstance(experience, str):
-                outcome = no_experience_result(request.method, cfg, experience)
-                conn.send(("result", result_fields(outcome)))
-                return
-            graph = ExperienceGraph.from_npz_bytes(experience)
-        outcome = method.run(
-            world,
-            replace(posed, experience=graph),
-            PipeCritic(conn),
-            np.random.default_rng(request.seed),
-        )
+            if isinstance(experience, str):  # none can be planned: the method uses the grid
+                posed = replace(posed, no_experience=experience)
+            else:
+                posed = replace(posed, experience=ExperienceGraph.from_npz_bytes(experience))
+        outcome = method.run(world, posed, PipeCritic(conn), np.random.default_rng(request.seed))
         conn.send(("result", result_fields(outcome)))
     except (EOFError, BrokenPipeError):
         return  # the planner ended the session (critic timeout, cancel, shutdown)

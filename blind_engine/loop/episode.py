@@ -169,8 +169,6 @@ class EpisodeEnd(StrEnum):
     BUDGET_SPENT = "budget spent"
     #: a one-shot method's only candidate was rejected (TRAJOPT)
     REJECTED = "rejected"
-    #: no experience graph could be planned in the world: nothing to show the critic
-    NO_EXPERIENCE = "no experience graph"
 
 
 def teaching_effort(success: bool, shown: int, budget: int) -> int:
@@ -206,6 +204,8 @@ class EpisodeResult:
     #: posterior mean log P(good)); None otherwise
     model: TaskModel | None = None
     final_reward: np.ndarray | None = None
+    #: why a graph method ran on the workspace grid (no G_exp could be planned), or None
+    fallback: str | None = None
 
 
 def path_length(trajectory: np.ndarray) -> float:
@@ -217,6 +217,7 @@ class BlindEpisode:
     """Algorithm 1 (lines 4-12) as a resumable session: `propose`, then `tell` the verdict.
 
     `run` drives it with a Critic; a service can instead call propose/tell as messages arrive.
+    `fallback` says why a graph method's model is the workspace grid (no G_exp), if it is.
     """
 
     def __init__(
@@ -228,9 +229,11 @@ class BlindEpisode:
         rng: np.random.Generator,
         method: str = "blind",
         grower: Grower | None = None,
+        fallback: str | None = None,
     ) -> None:
         self.model, self.follower, self.learner = model, follower, learner
         self.cfg, self.rng, self.method, self.grower = cfg, rng, method, grower
+        self.fallback = fallback
         self.records: list[IterationRecord] = []
         self._pending: tuple[Candidate, tuple[int, ...], Motion, dict] | None = None
         self._outcome: EpisodeResult | None = None
@@ -364,6 +367,8 @@ class BlindEpisode:
 
     def _finish(self, end: EpisodeEnd, status: str, trajectory: np.ndarray | None) -> None:
         success = end is EpisodeEnd.ACCEPTED
+        if self.fallback is not None:
+            status = f"{status}, on the workspace grid ({self.fallback})"
         self._outcome = EpisodeResult(
             success=success,
             end=end,
@@ -376,6 +381,7 @@ class BlindEpisode:
             features=self.cfg.features,
             model=self.model,
             final_reward=self.learner.log_good() if hasattr(self.learner, "log_good") else None,
+            fallback=self.fallback,
         )
 
     def result(self) -> EpisodeResult:

@@ -47,6 +47,9 @@ class Problem:
     task: TaskSettings
     #: a G_exp planned earlier in the same world, reused as Algorithm 1 allows; None: plan one
     experience: ExperienceGraph | None = None
+    #: why no G_exp can be planned in this world, found earlier (the graph methods then run on
+    #: the workspace grid); None: not known
+    no_experience: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("start", "goal"):
@@ -59,3 +62,5 @@ class Problem:
             if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
                 raise ValueError(f"{name} must be a finite 4x4 pose, got {pose!r:.200}")
             object.__setattr__(self, name, pose)
+        if self.experience is not None and self.no_experience is not None:
+            raise ValueError("a problem has a G_exp or a reason why none can be planned, not both")

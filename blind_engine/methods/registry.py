@@ -33,7 +33,6 @@ from blind_engine.loop.episode import (
     EpisodeResult,
     IterationRecord,
     path_length,
-    teaching_effort,
 )
 from blind_engine.methods.cartesian import CartesianPlanner
 from blind_engine.methods.config import MethodCfg
@@ -86,22 +85,6 @@ def _check_world(world: World, cfg: MethodCfg) -> None:
         )
 
 
-def no_experience_result(name: str, cfg: MethodCfg, reason: str) -> EpisodeResult:
-    """A graph method's outcome in a world where G_exp could not be planned: nothing to show
-    the critic, a failure counted at the budget."""
-    return EpisodeResult(
-        success=False,
-        end=EpisodeEnd.NO_EXPERIENCE,
-        status=f"{EpisodeEnd.NO_EXPERIENCE}: {reason}",
-        teaching_effort=teaching_effort(False, 0, cfg.blind.budget),
-        trajectory=None,
-        path_length=None,
-        records=(),
-        method=name,
-        features=cfg.blind.features,
-    )
-
-
 @dataclass(frozen=True)
 class LoopMethod:
     """A method on Algorithm 1's loop: a task model, a motion generator and a reward learner."""
@@ -125,22 +108,24 @@ class LoopMethod:
         self, world: World, problem: Problem, critic: Critic, rng: np.random.Generator
     ) -> EpisodeResult:
         """Build the task model (planning G_exp if the problem has none), then run the loop."""
-        episode = self.episode(world, problem, rng)
-        return episode if isinstance(episode, EpisodeResult) else episode.run(critic)
+        return self.episode(world, problem, rng).run(critic)
 
-    def episode(
-        self, world: World, problem: Problem, rng: np.random.Generator
-    ) -> BlindEpisode | EpisodeResult:
-        """The loop ready to run, with a fresh learner (planning G_exp if the problem has none),
-        or the result of a world where no G_exp can be planned."""
+    def episode(self, world: World, problem: Problem, rng: np.random.Generator) -> BlindEpisode:
+        """The loop ready to run, with a fresh learner (planning G_exp if the problem has none).
+
+        Where no G_exp can be planned, a graph method runs on the workspace grid instead (as
+        its grid counterpart does), so that the critic is still asked; the result says so.
+        """
         _check_world(world, self.cfg)
         c = self.cfg.blind
-        graph = None
+        graph, fallback = None, None
         if self.model == "graph":
+            fallback = problem.no_experience
             try:
-                graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
+                if fallback is None:
+                    graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
             except NoExperienceError as err:
-                return no_experience_result(self.name, self.cfg, str(err))
+                fallback = str(err)
         model = method_task_model(world, problem, graph, c, self.cfg.grid)
         if self.motion == "guided":
             follower = GuidedFollower(world, c.orientation_weight)
@@ -165,7 +150,7 @@ class LoopMethod:
             learner = PenaltyLearner(model, c.penalty)
         else:
             learner = RandomLearner(model, c.birl.bound)
-        return BlindEpisode(model, follower, learner, c, rng, self.name, grower)
+        return BlindEpisode(model, follower, learner, c, rng, self.name, grower, fallback)
 
 
 @dataclass(frozen=True)

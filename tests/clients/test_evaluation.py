@@ -190,20 +190,25 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
     assert graph["build_cpu_time"] > 0 and graph["build_time"] > 0, graph
 
 
-def test_a_world_without_experience_fails_the_graph_methods_at_the_budget(tmp_path) -> None:
-    """Where no TrajOpt solve yields a G_exp (noted by an earlier run), BLIND's episode is a
-    failure counted at the budget, not a skipped one; TRAJOPT still runs there."""
+def test_a_world_without_experience_runs_the_graph_methods_on_the_grid(tmp_path) -> None:
+    """Where no TrajOpt solve yields a G_exp (noted by an earlier run), BLIND's episode runs on
+    the workspace grid and its record says why; TRAJOPT still runs there."""
     cfg = EvalCfg(out=tmp_path, workers=1, **TINY)
     marker = no_experience_path(cfg, ("box", 0, 0))
     marker.parent.mkdir(parents=True)
-    marker.write_text("no trajectory of G_exp was found in 21 attempts")
+    reason = "no trajectory of G_exp was found in 21 attempts"
+    marker.write_text(reason)
     result = run_evaluation(cfg)
     assert not result.errors and result.ran == 2 and result.skipped == 0
     blind = next(r for r in result.records if r["method"] == "blind")
-    assert not blind["success"] and blind["teaching_effort"] == cfg.budget
-    assert blind["status"] == "no experience graph: no trajectory of G_exp was found in 21 attempts"
-    assert blind["iterations"] == [] and blind["trajectory"] is None
-    assert result.summary["box"]["blind"]["episodes"] == 1
+    assert blind["fallback"] == reason and blind["iterations"]
+    assert blind["status"].endswith(f", on the workspace grid ({reason})"), blind["status"]
+    assert len(blind["iterations"][0]["path"]) > 2 and "reward_graph" not in blind
+    trajopt = next(r for r in result.records if r["method"] == "trajopt")
+    assert trajopt["fallback"] is None
+    notes = (tmp_path / "table1.md").read_text()
+    assert "Graph methods' episodes on the workspace grid, in worlds where no G_exp" in notes
+    assert "could be planned: box 1." in notes
     assert not (tmp_path / "experience" / "box_v0_r0_s0.npz").exists()
 
 

@@ -126,6 +126,29 @@ def test_a_method_refuses_a_world_planned_with_other_settings(hot_plate) -> None
         )
 
 
+def test_graph_methods_run_on_the_grid_where_no_experience_graph_can_be_planned(
+    hot_plate,
+) -> None:
+    """Without a G_exp, BLIND still asks the critic: its loop runs on the workspace grid, so its
+    candidates are Grid + Guided TrajOpt's, and its result says why."""
+    scene, world, problem = hot_plate
+    reason = "no trajectory of G_exp was found in 21 attempts"
+    bare = dataclasses.replace(problem, experience=None, no_experience=reason)
+    short = dataclasses.replace(MethodCfg(), blind=dataclasses.replace(BlindCfg(), budget=2))
+    runs = {}
+    for name, posed in (("blind", bare), ("grid_gto", bare), ("pblind", bare)):
+        critic = TruthCritic(scene)
+        runs[name] = make_method(name, short).run(world, posed, critic, np.random.default_rng(3))
+        assert critic.reviews == len(runs[name].records) >= 1
+    blind, grid = runs["blind"], runs["grid_gto"]
+    assert blind.fallback == reason and runs["pblind"].fallback == reason
+    assert grid.fallback is None
+    assert blind.status == f"{grid.status}, on the workspace grid ({reason})"
+    assert blind.records[0].path == grid.records[0].path
+    with pytest.raises(ValueError, match="not both"):
+        dataclasses.replace(problem, no_experience=reason)
+
+
 @pytest.mark.slow
 def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate) -> None:
     scene, world, problem = hot_plate
