@@ -102,7 +102,6 @@ class GroundTruth:
             geoms.addCollisionPair(pin.CollisionPair(a, b))
         self._base_pairs = base_pairs
         self._geoms = geoms
-        self._geom_data = pin.GeometryData(geoms)
         # a second data set for the AABB-tree broad phase, which answers "any contact?" ~4x faster
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
             model, geoms, pin.GeometryData(geoms)
@@ -153,12 +152,19 @@ class GroundTruth:
         return lever
 
     def check(self, q: np.ndarray) -> list[Contact]:
-        """Every contact of configuration q (8,): solids, hazard regions and self-collisions."""
+        """Every contact of configuration q (8,): solids, hazard regions and self-collisions.
+
+        Each pair is tested on a fresh GeometryData (~1.4 ms): the per-pair collision functors
+        of a reused one keep state between calls, under which a contact of the broad phase's
+        answer could go unreported (seen in 9 of 9000 colliding configurations of a random walk;
+        `tests/sim_scenes/test_ground_truth.py`).
+        """
         q_pin = self.robot.to_pin(q)
         if not pin.computeCollisions(self._model, self._data, self._broad, q_pin, True):
             return []
-        pin.computeCollisions(self._model, self._data, self._geoms, self._geom_data, q_pin, False)
-        results = self._geom_data.collisionResults
+        fresh = pin.GeometryData(self._geoms)
+        pin.computeCollisions(self._model, self._data, self._geoms, fresh, q_pin, False)
+        results = fresh.collisionResults
         return [c for c, r in zip(self._contacts, results, strict=True) if r.isCollision()]
 
     def is_free(self, q: np.ndarray) -> bool:

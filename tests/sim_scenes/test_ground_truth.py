@@ -117,3 +117,24 @@ def test_a_wall_through_the_fixed_base_is_reported_apart() -> None:
     truth = _truth([wall])
     assert [c.link for c in truth.base_contacts()] == ["base_link"]
     assert truth.check(REACH) == []
+
+
+@pytest.mark.slow
+def test_contacts_do_not_depend_on_what_the_checker_checked_before() -> None:
+    """Two checkers of one scene see the colliding configurations of a random walk in opposite
+    orders and report the same contacts at each: the oracle's verdict on a motion is a
+    function of the motion. (With one GeometryData reused across calls, 3 of 3569 differed.)"""
+    from sim_scenes.scene import make_scene
+
+    scene = make_scene("box", 0)
+    forward, backward = GroundTruth(scene), GroundTruth(scene)
+    rng = np.random.default_rng(0)
+    q, walk = scene.start_q.copy(), []
+    for _ in range(6000):
+        q = np.clip(q + rng.normal(0.0, 0.08, q.shape), forward.robot.lower, forward.robot.upper)
+        walk.append(q)
+    seen = [forward.check(q) for q in walk]
+    colliding = [i for i, contacts in enumerate(seen) if contacts]
+    assert len(colliding) > 1000
+    again = {i: backward.check(walk[i]) for i in reversed(colliding)}
+    assert [i for i in colliding if again[i] != seen[i]] == []
