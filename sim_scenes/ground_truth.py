@@ -155,10 +155,9 @@ class GroundTruth:
         """Every contact of configuration q (8,): solids, hazard regions and self-collisions.
 
         Each pair is tested on a fresh GeometryData (~1.4 ms): the per-pair collision functors
-        of a reused one keep state between calls, under which a contact of the broad phase's
-        answer could go unreported (seen in 9 of 9000 colliding configurations of a random walk;
-        `tests/sim_scenes/test_ground_truth.py`).
-        """
+        of a reused one keep state between calls, under which a contact that the broad phase
+        found could go unreported (9 of 8937 colliding configurations of random walks in Box v0
+        and Stove v20; `tests/sim_scenes/test_ground_truth.py`)."""
         q_pin = self.robot.to_pin(q)
         if not pin.computeCollisions(self._model, self._data, self._broad, q_pin, True):
             return []
