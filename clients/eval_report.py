@@ -156,16 +156,7 @@ def table_notes(
     features = sorted({str(r["features"]) for r in records})
     budgets = sorted({int(r["budget"]) for r in records})
     protocols = sorted({r.get("graphs", "shared") for r in records})
-    fallbacks = Counter(r["task"] for r in records if r.get("fallback"))
-    on_grid = (
-        [
-            "Graph methods' episodes on the workspace grid, in worlds where no G_exp could be "
-            "planned: " + ", ".join(f"{task} {n}" for task, n in sorted(fallbacks.items())) + "."
-        ]
-        if fallbacks
-        else []
-    )
-    return [
+    notes = [
         "Teaching effort: candidates shown until approval; a failed episode is counted at the "
         f"query budget ({', '.join(map(str, budgets))}). Success rate: share of episodes whose "
         "trajectory the oracle approved (TRAJOPT: whose one trajectory is safe). Path length: "
@@ -174,8 +165,14 @@ def table_notes(
         f"Episodes per cell: {', '.join(map(str, episodes))}. Features: {', '.join(features)}. "
         f"Experience graphs: {'; '.join(GRAPH_PROTOCOL_NOTES[p] for p in protocols)}. "
         "The paper's figures are in parentheses.",
-        *on_grid,
     ]
+    fallbacks = Counter(r["task"] for r in records if r.get("fallback"))
+    if fallbacks:
+        notes.append(
+            "Graph methods' episodes on the workspace grid, in worlds where no G_exp could be "
+            "planned: " + ", ".join(f"{task} {n}" for task, n in sorted(fallbacks.items())) + "."
+        )
+    return notes
 
 
 def render_diagnostics(records: Sequence[Record]) -> str:

@@ -118,12 +118,10 @@ class LoopMethod:
         """
         _check_world(world, self.cfg)
         c = self.cfg.blind
-        graph, fallback = None, None
-        if self.model == "graph":
-            fallback = problem.no_experience
+        graph, fallback = None, problem.no_experience if self.model == "graph" else None
+        if self.model == "graph" and fallback is None:
             try:
-                if fallback is None:
-                    graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
+                graph = problem.experience or plan_experience(world, problem, self.cfg, rng)
             except NoExperienceError as err:
                 fallback = str(err)
         model = method_task_model(world, problem, graph, c, self.cfg.grid)

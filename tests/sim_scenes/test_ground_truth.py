@@ -9,7 +9,7 @@ import pytest
 from blind_engine.robot.frames import FrameKinematics
 from sim_scenes.ground_truth import MAX_STEP, GroundTruth
 from sim_scenes.robot import TUCK
-from sim_scenes.scene import custom_scene
+from sim_scenes.scene import custom_scene, make_scene
 from sim_scenes.scene_spec import Hazard, Solid, pose_matrix
 
 #: the arm stretched forward, and the same turned 0.8 rad to the left at the shoulder
@@ -124,8 +124,6 @@ def test_contacts_do_not_depend_on_what_the_checker_checked_before() -> None:
     """Two checkers of one scene see the colliding configurations of a random walk in opposite
     orders and report the same contacts at each: the oracle's verdict on a motion is a
     function of the motion. (With one GeometryData reused across calls, 3 of 3569 differed.)"""
-    from sim_scenes.scene import make_scene
-
     scene = make_scene("box", 0)
     forward, backward = GroundTruth(scene), GroundTruth(scene)
     rng = np.random.default_rng(0)

@@ -136,9 +136,9 @@ def test_graph_methods_run_on_the_grid_where_no_experience_graph_can_be_planned(
     bare = dataclasses.replace(problem, experience=None, no_experience=reason)
     short = dataclasses.replace(MethodCfg(), blind=dataclasses.replace(BlindCfg(), budget=2))
     runs = {}
-    for name, posed in (("blind", bare), ("grid_gto", bare), ("pblind", bare)):
+    for name in ("blind", "grid_gto", "pblind"):
         critic = TruthCritic(scene)
-        runs[name] = make_method(name, short).run(world, posed, critic, np.random.default_rng(3))
+        runs[name] = make_method(name, short).run(world, bare, critic, np.random.default_rng(3))
         assert critic.reviews == len(runs[name].records) >= 1
     blind, grid = runs["blind"], runs["grid_gto"]
     assert blind.fallback == reason and runs["pblind"].fallback == reason
