@@ -23,6 +23,14 @@ if TYPE_CHECKING:
 WORLD = "box0"
 
 
+def wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll condition every 0.1 s until it holds; fail naming `what` after timeout seconds."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
+        time.sleep(0.1)
+
+
 class Processes(ProcessGroup):
     """Children of one test (or test module), each logging to its own file in a folder."""
 

@@ -29,6 +29,7 @@ from services.zenoh_config import (
     query,
 )
 from tests.services.scripted_critic import ScriptedCritic
+from tests.system import wait
 
 if TYPE_CHECKING:
     import zenoh
@@ -97,7 +98,12 @@ def slots(module_processes: Processes) -> Iterator[Slots]:
         keys = Keys(prefix)
         slow = ScriptedCritic(zs, keys, "slow", accept_at=1, held={1})
         quick = ScriptedCritic(zs, keys, "quick", accept_at=1, held=set())
-        assert alive(zs, keys, "planner", "*", 30.0) == ["pa", "pb"]
+        # alive() returns once any planner is seen; the other's token may come a moment later
+        wait(
+            lambda: alive(zs, keys, "planner", "*", 30.0) == ["pa", "pb"],
+            30.0,
+            "liveliness of both planners pa and pb",
+        )
         try:
             yield Slots(procs, zs, keys, common, slow, quick)
         finally:

@@ -11,7 +11,7 @@ import os
 import re
 import signal
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -22,6 +22,7 @@ from clients.processes import free_port
 from services.messages import ResultMsg, SolveReply, SolveRequest, StatusMsg
 from services.zenoh_config import ANY_LOOPBACK, Keys, ZenohCfg, alive, open_session, query
 from tests.services.scripted_critic import ScriptedCritic
+from tests.system import wait
 
 if TYPE_CHECKING:
     import zenoh
@@ -66,13 +67,6 @@ class Durable:
 
     def wait_candidate(self, sid: str, iteration: int, timeout: float = 180.0) -> None:
         wait(lambda: iteration in self.critic.seen.get(sid, {}), timeout, f"candidate {iteration}")
-
-
-def wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
-        time.sleep(0.1)
 
 
 @pytest.fixture(scope="module")
