@@ -49,11 +49,6 @@ class FrameKinematics:
         frame = data.oMf[self._ee]
         return frame.translation.copy(), frame.rotation.copy(), jac
 
-    def placement(self, q: np.ndarray) -> pin.SE3:
-        """End-effector placement at q (dof,), by forward kinematics."""
-        pin.framesForwardKinematics(self.robot.model, self._data, self.robot.to_pin(q))
-        return pin.SE3(self._data.oMf[self._ee])
-
     def local_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
         """End-effector Jacobian (6, dof) in its own (LOCAL) axes, angular rows last, and the
         placement it was computed at."""

@@ -83,9 +83,11 @@ def solve_ik(
     q = np.clip(np.asarray(q0, dtype=float), robot.lower, robot.upper)
     best: IkResult | None = None
     for iteration in range(cfg.iterations + 1):
-        here = frames.placement(q)
+        # one forward pass gives both the placement and its Jacobian
+        jac, here = frames.local_jacobian(q)
         goal = pin.SE3(rotation if full else here.rotation, np.asarray(position, dtype=float))
-        err = pin.log6(here.actInv(goal)).vector
+        relative = here.actInv(goal)
+        err = pin.log6(relative).vector
         pos_err, rot_err = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         reached = pos_err < cfg.position_tol and (not full or rot_err < cfg.rotation_tol)
         push, admissible = (None, True) if secondary is None else secondary(q)
@@ -95,8 +97,7 @@ def solve_ik(
             return IkResult(q, True, f"reached in {iteration} steps", pos_err, rot_err)
         if iteration == cfg.iterations:
             break
-        jac, placement = frames.local_jacobian(q)
-        J = (pin.Jlog6(placement.actInv(goal)) @ jac)[:rows]
+        J = (pin.Jlog6(relative) @ jac)[:rows]
         e = err[:rows]
         if full and orientation_weight != 1.0:
             weights = np.array([1.0, 1.0, 1.0, *(3 * [orientation_weight])])

@@ -104,8 +104,7 @@ class SphereKinematics:
         """Positional Jacobians (K, 3, dof) of sphere centres at (config, sphere) index pairs."""
         c = batch.centres[config, sphere]
         jw = batch.jw[config]
-        cross = np.cross(jw, c[:, :, None], axisa=1, axisb=1, axisc=1)
-        return (batch.jv[config] + cross) * self.support[sphere][:, None, :]
+        return (batch.jv[config] + _cross(jw, c[:, :, None])) * self.support[sphere][:, None, :]
 
 
 def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray, bool]]:
@@ -123,7 +122,8 @@ def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray,
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross products (M, 3) of vectors (M, 3) (np.cross costs ~20 us a call in overhead)."""
+    """Cross products along axis 1 of arrays (M, 3, ...) that broadcast, as np.cross computes
+    them (np.cross costs ~20-60 us a call in overhead)."""
     return np.stack(
         [
             a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],

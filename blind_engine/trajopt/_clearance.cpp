@@ -8,6 +8,7 @@
 // nearest voxel centre's value decides unless the point lies within half a voxel diagonal of
 // the threshold; then the exact distance to the closest of the 8 surrounding centres' nearest
 // voxel boxes). tests/blind_engine/trajopt/test_sampled.py checks it against that code.
+#include <stdexcept>
 #include <vector>
 
 #include "../map/field.hpp"
@@ -44,24 +45,53 @@ class Clearance {
   // need_self (per sphere pair, then per body key) between links
   py::array_t<bool> keeps(Doubles qs, Doubles need_map, Doubles need_self) const {
     auto q = qs.unchecked<2>();
-    const double* nm = need_map.data();
-    const double* ns = need_self.data();
-    const py::ssize_t m = q.shape(0), joints = static_cast<py::ssize_t>(chain_.joints());
-    const py::ssize_t spheres = radius_.size();
+    const py::ssize_t m = q.shape(0);
     py::array_t<bool> out(m);
     auto ok = out.mutable_unchecked<1>();
-    std::vector<double> rot(9 * joints), pos(3 * joints), centres(3 * spheres);
-    const double* radius = radius_.data();
-    for (py::ssize_t i = 0; i < m; ++i) {
-      chain_.forward(q.data(i, 0), rot.data(), pos.data());
-      Chain::place(rot.data(), pos.data(), sphere_joint_.data(), sphere_local_.data(), spheres,
-                   centres.data());
-      ok(i) = clear(centres.data(), rot.data(), pos.data(), radius, nm, ns);
-    }
+    Scratch scratch(*this);
+    for (py::ssize_t i = 0; i < m; ++i)
+      ok(i) = keeps_one(q.data(i, 0), need_map.data(), need_self.data(), scratch);
     return out;
   }
 
+  // whether the states a + (k / n) (b - a), k = 1..n, of an edge all keep their distances
+  // (as `keeps` decides each, from the same arithmetic as numpy's interpolation): every fourth
+  // and the last first, then the others, stopping at the first that does not, since most edges
+  // the sampler tries are blocked and tell so early
+  bool keeps_edge(Doubles a, Doubles b, long long n, Doubles need_map, Doubles need_self) const {
+    const py::ssize_t dof = a.size();
+    if (b.size() != dof || n < 1) throw std::invalid_argument("keeps_edge: a, b or n invalid");
+    const double *pa = a.data(), *pb = b.data();
+    std::vector<double> delta(dof), q(dof);
+    for (py::ssize_t d = 0; d < dof; ++d) delta[d] = pb[d] - pa[d];
+    Scratch scratch(*this);
+    for (const bool coarse : {true, false}) {
+      for (long long k = 1; k <= n; ++k) {
+        if ((k % 4 == 0 || k == n) != coarse) continue;
+        const double t = static_cast<double>(k) / static_cast<double>(n);
+        for (py::ssize_t d = 0; d < dof; ++d) q[d] = pa[d] + t * delta[d];
+        if (!keeps_one(q.data(), need_map.data(), need_self.data(), scratch)) return false;
+      }
+    }
+    return true;
+  }
+
  private:
+  // per-call buffers of joint placements and sphere centres
+  struct Scratch {
+    explicit Scratch(const Clearance& c)
+        : rot(9 * c.chain_.joints()), pos(3 * c.chain_.joints()), centres(3 * c.radius_.size()) {}
+    std::vector<double> rot, pos, centres;
+  };
+
+  bool keeps_one(const double* q, const double* need_map, const double* need_self,
+                 Scratch& s) const {
+    chain_.forward(q, s.rot.data(), s.pos.data());
+    Chain::place(s.rot.data(), s.pos.data(), sphere_joint_.data(), sphere_local_.data(),
+                 radius_.size(), s.centres.data());
+    return clear(s.centres.data(), s.rot.data(), s.pos.data(), radius_.data(), need_map, need_self);
+  }
+
   bool clear(const double* centres, const double* rot, const double* pos, const double* radius,
              const double* need_map, const double* need_self) const {
     const long long* mv = moving_.data();
@@ -107,5 +137,7 @@ PYBIND11_MODULE(_clearance, module) {
   py::class_<Clearance>(module, "Clearance")
       .def(py::init<Ints, Doubles, Doubles, Ints, Doubles, py::array_t<bool>, Ints, Doubles,
                     Doubles, Ints, Ints, Ints, Ints, Ints, py::list, py::tuple>())
-      .def("keeps", &Clearance::keeps, py::arg("qs"), py::arg("need_map"), py::arg("need_self"));
+      .def("keeps", &Clearance::keeps, py::arg("qs"), py::arg("need_map"), py::arg("need_self"))
+      .def("keeps_edge", &Clearance::keeps_edge, py::arg("a"), py::arg("b"), py::arg("n"),
+           py::arg("need_map"), py::arg("need_self"));
 }

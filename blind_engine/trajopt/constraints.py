@@ -140,6 +140,8 @@ class TrajectoryConstraints:
         ends = self.self_collision.contacts(batch, np.inf)
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
+        self._end_env_min = self._end_env.min(axis=0)
+        self._self_end_min = self._self_end.min(axis=0)
 
     def keeps_clear(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
         """Whether each configuration (M, dof) keeps `clearance` from the map and
@@ -147,9 +149,20 @@ class TrajectoryConstraints:
         where that is closer (the constraints must be prepared for them): decided by the
         compiled kernel (`_clearance.cpp`) as the fields decide, from the nearest voxel centre's
         value unless it lies within half a voxel diagonal of the threshold, then exactly."""
-        need_map = np.minimum(clearance, self._end_env.min(axis=0))
-        need_self = np.minimum(self_clearance, self._self_end.min(axis=0))
-        return self._clearance.keeps(np.atleast_2d(qs), need_map, need_self)
+        return self._clearance.keeps(np.atleast_2d(qs), *self._needs(clearance, self_clearance))
+
+    def keeps_clear_edge(
+        self, a: np.ndarray, b: np.ndarray, n: int, clearance: float, self_clearance: float
+    ) -> bool:
+        """Whether the n configurations a + (k / n) (b - a), k = 1..n, all keep clear as
+        `keeps_clear` decides, checked in the kernel until the first that does not."""
+        return self._clearance.keeps_edge(a, b, n, *self._needs(clearance, self_clearance))
+
+    def _needs(self, clearance: float, self_clearance: float) -> tuple[np.ndarray, np.ndarray]:
+        """Clearance per moving sphere and per self contact, relaxed to the endpoints' own."""
+        return np.minimum(clearance, self._end_env_min), np.minimum(
+            self_clearance, self._self_end_min
+        )
 
     def _relaxed(
         self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray

@@ -6,9 +6,9 @@ TrajOpt started from a straight line through an obstacle must first find its way
 the Stove took 22 SQP iterations and ended at the penalty limit in 4 of 5 solves; started from a
 path that already keeps its distances, it only smooths. A state is valid when it keeps the
 distances TrajOpt requires of waypoints (d_s to the map, self_distance between links, relaxed to
-an endpoint's own where that is closer); an edge when its states at `edge_step` do (checked in
-one batch per edge through a Python `MotionValidator`). The path is laid onto T + 1 waypoints
-along its own edges, so the trajectory's segments lie on checked edges.
+an endpoint's own where that is closer); an edge when its states at `edge_step` do (checked by
+the compiled kernel through a Python `MotionValidator`, every fourth state first). The path is
+laid onto T + 1 waypoints along its own edges, so the trajectory's segments lie on checked edges.
 
 OMPL draws its samples from a process-wide seed generator that its Python bindings cannot seed
 per planner; reseeding it (`RNG.setSeed`) right before each planner is made gives every call the
@@ -50,25 +50,18 @@ class _Checker:
     def vector(self, state: ob.State) -> np.ndarray:
         return np.array([state[i] for i in range(self.dof)])
 
-    def clear(self, qs: np.ndarray) -> bool:
-        """Whether all configurations (n, dof) keep their distances."""
-        c = self.cfg
-        return bool(self.constraints.keeps_clear(qs, c.clearance, c.self_clearance).all())
-
     def state(self, state: ob.State) -> bool:
-        return self.clear(self.vector(state)[None])
+        """Whether a state keeps its distances."""
+        c = self.cfg
+        return bool(
+            self.constraints.keeps_clear(self.vector(state), c.clearance, c.self_clearance)[0]
+        )
 
     def edge(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the states from a (excluded) to b (included) keep clear, every fourth one
-        first: most edges RRT-Connect tries are blocked, and tell so early."""
-        n = max(int(np.ceil(np.abs(b - a).max() / self.cfg.edge_step)), 1)
-        k = np.arange(1, n + 1)
-        coarse = (k % 4 == 0) | (k == n)
-        return all(
-            self.clear(a + (part / n)[:, None] * (b - a))
-            for part in (k[coarse], k[~coarse])
-            if len(part)
-        )
+        """Whether the states from a (excluded) to b (included) at `edge_step` keep clear."""
+        c = self.cfg
+        n = max(int(np.ceil(np.abs(b - a).max() / c.edge_step)), 1)
+        return self.constraints.keeps_clear_edge(a, b, n, c.clearance, c.self_clearance)
 
 
 def joint_space(robot: RobotSpec) -> ob.RealVectorStateSpace:

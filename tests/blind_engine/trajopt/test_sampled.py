@@ -65,6 +65,26 @@ def test_clearance_check_decides_as_the_exact_distances(planner: TrajOpt) -> Non
         np.testing.assert_array_equal(fast, exact)
 
 
+def test_edge_check_decides_as_the_check_of_its_states(planner: TrajOpt) -> None:
+    """The kernel's edge check, which interpolates and stops at the first blocked state, agrees
+    with the state check over the same interpolated states, edge for edge."""
+    constraints = planner.constraints
+    constraints.prepare(walls.START, walls.GOAL)
+    robot = planner.robot
+    rng = np.random.default_rng(2)
+    ends = np.linspace(walls.START, walls.GOAL, 400) + rng.normal(0, 0.1, (400, robot.dof))
+    ends = np.clip(ends, robot.lower, robot.upper)
+    verdicts = []
+    for a, b in zip(ends[:-5], ends[5:], strict=True):
+        n = int(rng.integers(1, 40))
+        states = a + (np.arange(1, n + 1) / n)[:, None] * (b - a)
+        for clearance in (0.0, 0.03):
+            expected = bool(constraints.keeps_clear(states, clearance, 0.0).all())
+            assert constraints.keeps_clear_edge(a, b, n, clearance, 0.0) == expected
+            verdicts.append(expected)
+    assert 0.1 < np.mean(verdicts) < 0.9
+
+
 def test_path_is_clear_reproducible_and_laid_onto_its_edges(planner: TrajOpt) -> None:
     cfg, constraints = planner.cfg, planner.constraints
     constraints.prepare(walls.START, walls.GOAL)
