@@ -18,7 +18,7 @@ from blind_engine.learning.birl import BirlCfg
 from blind_engine.learning.learners import RewardLearner
 from blind_engine.learning.safety import SafetyCfg
 from blind_engine.loop.critique import Accept, Candidate, Critic, Critique
-from blind_engine.loop.guidance import bellman_ford_path, ranked_paths
+from blind_engine.loop.guidance import RankedPath, bellman_ford_path, ranked_paths
 from blind_engine.task.cells import CellCfg
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.features import DEFAULT_FEATURES
@@ -76,10 +76,12 @@ class BlindCfg:
     #: when a planned motion is less likely good than its path promised by verify_ratio
     tries: int = 1
     verify_ratio: float = 0.5
-    #: segment likelihood: when the best path's probability that every segment is good falls
-    #: below this, new trajectories are planned into G_exp (0: never)
+    #: segment likelihood: new trajectories are planned into G_exp when every path the
+    #: posterior ranks has been shown (Stove variation 8, run 1: a G_exp of one trajectory, its
+    #: rejected motion shown 20 times), or when the best path's probability that every segment
+    #: is good falls below grow_below (0: only the first)
     grow_below: float = 0.0
-    #: trajectories planned per growth, and growths per episode at most
+    #: trajectories planned per growth, and growths per episode at most (0: G_exp never grows)
     grow_trajectories: int = 3
     max_growths: int = 6
 
@@ -92,6 +94,8 @@ class BlindCfg:
             raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {self.likelihood!r}")
         if self.tries < 1 or not 0 <= self.grow_below < 1:
             raise ValueError(f"need tries >= 1 and 0 <= grow_below < 1, got {self}")
+        if self.grow_trajectories < 1 or self.max_growths < 0:
+            raise ValueError(f"need grow_trajectories >= 1 and max_growths >= 0, got {self}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -278,23 +282,33 @@ class BlindEpisode:
         posterior the top-ranked one, before any growth of G_exp), without planning its
         motion."""
         if self._posterior:
-            return ranked_paths(self.model, self.learner)[0].path
+            ranked = ranked_paths(self.model, self.learner)
+            return (self._unshown(ranked) or ranked)[0].path
         return bellman_ford_path(self.model, self.learner.reward(self.rng))
 
+    def _unshown(self, ranked: list[RankedPath]) -> list[RankedPath]:
+        """The ranked paths not shown before, compared by their interior nodes (which keep their
+        indices when G_exp grows): a shown path's motion was rejected, and Guided TrajOpt would
+        plan the same motion from it again."""
+        shown = {record.path[1:-1] for record in self.records}
+        return [option for option in ranked if option.path[1:-1] not in shown]
+
     def _posterior_candidate(self) -> tuple[tuple[int, ...], Motion, dict]:
-        """Active choice under a posterior: paths ranked by their probability that every segment
-        is good; G_exp grown first when even the best is unlikely good; the motions of up to
-        cfg.tries paths planned until one is as likely good as its path promised (within
-        verify_ratio); the likeliest motion planned is the candidate."""
+        """Active choice under a posterior: paths not shown before ranked by their probability
+        that every segment is good; G_exp grown first when every ranked path has been shown or
+        even the best is unlikely good; the motions of up to cfg.tries paths planned until one
+        is as likely good as its path promised (within verify_ratio); the likeliest motion
+        planned is the candidate. A shown path is shown again only when G_exp cannot grow."""
         c, learner = self.cfg, self.learner
         t0 = time.process_time()
         ranked = ranked_paths(self.model, learner)
+        options = self._unshown(ranked)
         grown, t_grow = 0, 0.0
         if (
             self.grower is not None
             and self.records
             and self._growths < c.max_growths
-            and ranked[0].log_safe < np.log(max(c.grow_below, 1e-300))
+            and (not options or options[0].log_safe < np.log(max(c.grow_below, 1e-300)))
         ):
             t1 = time.process_time()
             result = self.grower.grow(self.model, learner, self.rng)
@@ -304,9 +318,10 @@ class BlindEpisode:
                 self.model, grown = result
                 learner.rebase(self.model)
                 ranked = ranked_paths(self.model, learner)
+                options = self._unshown(ranked)
         guidance = time.process_time() - t0 - t_grow
         best, planned, t1 = None, 0, time.process_time()
-        for option in ranked[: c.tries]:
+        for option in (options or ranked)[: c.tries]:
             motion = self.follower.follow(self.model, option.path, self.rng)
             planned += 1
             log_safe = learner.motion_score(motion.trajectory, motion.segment_steps)

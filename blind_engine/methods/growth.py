@@ -1,5 +1,6 @@
-"""Experience that grows: when no path of G_exp is likely to be approved, BLIND plans new
-trajectories into it, around the hidden obstacles the critiques revealed.
+"""Experience that grows: when every path of G_exp it would choose has been shown (or, if asked
+for, none is likely to be approved), BLIND plans new trajectories into it, around the hidden
+obstacles the critiques revealed.
 
 The cells the posterior holds possibly occupied (`SegmentLearner.likely_occupied`) are added to
 the observed map as obstacles (the robot's own volume at the start and goal kept free), and

@@ -136,7 +136,7 @@ class LoopMethod:
         if self.learner == "birl" and c.likelihood == "segment" and graph is not None:
             cells = graph_cells(world, graph, c)
             learner = SegmentLearner(model, cells, c.safety, c.bad_edge_penalty)
-            if c.grow_below > 0 and self.motion == "guided":
+            if c.max_growths > 0 and self.motion == "guided":
                 unknown = problem.task.unknown_space_feature
                 features = make_features(
                     c.features, problem.grid, model.positions, c.n_centres, unknown

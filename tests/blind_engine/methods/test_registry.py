@@ -17,7 +17,7 @@ from blind_engine.methods.models import method_task_model
 from blind_engine.methods.problem import Problem, TaskSettings
 from blind_engine.methods.registry import METHOD_NAMES, make_method
 from blind_engine.methods.world import World
-from blind_engine.task.experience import ExperienceGraph, task_model
+from blind_engine.task.experience import ExperienceGraph, graph_of, task_model
 from blind_engine.task.features import make_features
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
@@ -147,6 +147,37 @@ def test_graph_methods_run_on_the_grid_where_no_experience_graph_can_be_planned(
     assert blind.records[0].path == grid.records[0].path
     with pytest.raises(ValueError, match="not both"):
         dataclasses.replace(problem, no_experience=reason)
+
+
+def test_blind_grows_its_graph_rather_than_show_a_rejected_path_again(hot_plate) -> None:
+    """A G_exp of one trajectory, through the hidden hot zone, holds one path; once its motion
+    is rejected, BLIND plans new trajectories into G_exp instead of showing that motion again,
+    and never shows a path twice. With growth off, the same path (and motion) comes back."""
+    scene, world, problem = hot_plate
+    line = world.planner.solve(problem.start, problem.goal)
+    assert line.success, line.status
+    waypoints = MethodCfg().blind.experience.waypoints
+    single = dataclasses.replace(
+        problem, experience=graph_of(line.trajectory[None], world.ee_poses, waypoints)
+    )
+    short = MethodCfg(blind=BlindCfg(budget=6))
+    result = make_method("blind", short).run(
+        world, single, TruthCritic(scene), np.random.default_rng(0)
+    )
+    first = result.records[0]
+    assert first.labels is not None and not all(first.labels), "the line misses the hot zone"
+    assert first.grown == 0 and result.records[1].grown > 0
+    interiors = [r.path[1:-1] for r in result.records]
+    assert len(set(interiors)) == len(interiors), interiors
+    assert len(result.model.configs) > len(single.experience.configs) + 2
+    stuck_cfg = MethodCfg(blind=BlindCfg(budget=3, max_growths=0))
+    stuck = make_method("blind", stuck_cfg).run(
+        world, single, TruthCritic(scene), np.random.default_rng(0)
+    )
+    assert not stuck.success and {r.path for r in stuck.records} == {first.path}
+    assert all(r.labels == first.labels and r.grown == 0 for r in stuck.records)
+    with pytest.raises(ValueError, match="max_growths >= 0"):
+        BlindCfg(max_growths=-1)
 
 
 @pytest.mark.slow
