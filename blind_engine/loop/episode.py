@@ -279,8 +279,8 @@ class BlindEpisode:
 
     def next_path(self) -> tuple[int, ...]:
         """The guidance path GuidanceSearch picks from what has been learned so far (under a
-        posterior the top-ranked one, before any growth of G_exp), without planning its
-        motion."""
+        posterior the top-ranked one not shown before, before any growth of G_exp), without
+        planning its motion."""
         if self._posterior:
             ranked = ranked_paths(self.model, self.learner)
             return (self._unshown(ranked) or ranked)[0].path
