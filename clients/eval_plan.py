@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blind_engine.loop.episode import BlindCfg
+from blind_engine.loop.config import BlindCfg
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.registry import (
     METHOD_NAMES,

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 def fill_defaults(request: SolveRequest) -> SolveRequest:
     """The request with the method's defaults, named in the session's candidates and result;
     ValueError for an unknown method or feature set."""
-    from blind_engine.loop.episode import BlindCfg
+    from blind_engine.loop.config import BlindCfg
     from blind_engine.methods.registry import METHOD_NAMES
     from blind_engine.task.features import DEFAULT_FEATURES, FEATURE_SETS
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from blind_engine.loop.episode import BlindCfg
+from blind_engine.loop.config import BlindCfg
 from blind_engine.methods.cartesian import CartesianCfg
 from blind_engine.task.grid import GridCfg
 from blind_engine.trajopt.config import TrajOptCfg

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blind_engine.loop.episode import BlindCfg
+from blind_engine.loop.config import BlindCfg
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
 from blind_engine.task.cells import BodyCells, fit_cells

@@ -32,7 +32,7 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.kinematics import KinematicsBatch
 from blind_engine.robot.self_collision import SelfContacts
-from blind_engine.trajopt._clearance import Clearance
+from blind_engine.trajopt.clearance import ClearanceCheck
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
 from blind_engine.trajopt.result import Stopwatch
@@ -63,21 +63,8 @@ class TrajectoryConstraints:
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
         self._pair_groups = int(self.self_collision.key_group.max(initial=0)) + 1
-        s = self.kinematics.spheres
-        pairs, body, body_joint, body_field, fields = self.self_collision.arrays()
-        self._clearance = Clearance(
-            *self.kinematics.chain,
-            s.joint,
-            s.local,
-            s.radius,
-            self._moving,
-            pairs,
-            body,
-            body_joint,
-            body_field,
-            fields,
-            field.arrays(),
-        )
+        #: the sampled initialisation's validity check
+        self.clearance = ClearanceCheck(geometry, self._moving, field)
 
     def _layout(self, waypoints: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
         """Segment and interpolation weight (M,) of the checked configurations, in order along the
@@ -140,29 +127,7 @@ class TrajectoryConstraints:
         ends = self.self_collision.contacts(batch, np.inf)
         self._self_end = np.full((2, self.self_collision.n_keys), np.inf)
         self._self_end[ends.config, ends.key] = ends.value - tol
-        self._end_env_min = self._end_env.min(axis=0)
-        self._self_end_min = self._self_end.min(axis=0)
-
-    def keeps_clear(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
-        """Whether each configuration (M, dof) keeps `clearance` from the map and
-        `self_clearance` between links, each relaxed to the start's and the goal's own distance
-        where that is closer (the constraints must be prepared for them): decided by the
-        compiled kernel (`_clearance.cpp`) as the fields decide, from the nearest voxel centre's
-        value unless it lies within half a voxel diagonal of the threshold, then exactly."""
-        return self._clearance.keeps(np.atleast_2d(qs), *self._needs(clearance, self_clearance))
-
-    def keeps_clear_edge(
-        self, a: np.ndarray, b: np.ndarray, n: int, clearance: float, self_clearance: float
-    ) -> bool:
-        """Whether the n configurations a + (k / n) (b - a), k = 1..n, all keep clear as
-        `keeps_clear` decides, checked in the kernel until the first that does not."""
-        return self._clearance.keeps_edge(a, b, n, *self._needs(clearance, self_clearance))
-
-    def _needs(self, clearance: float, self_clearance: float) -> tuple[np.ndarray, np.ndarray]:
-        """Clearance per moving sphere and per self contact, relaxed to the endpoints' own."""
-        return np.minimum(clearance, self._end_env_min), np.minimum(
-            self_clearance, self._self_end_min
-        )
+        self.clearance.relax(self._end_env, self._self_end)
 
     def _relaxed(
         self, required: np.ndarray, wanted: float, end: np.ndarray, from_start: np.ndarray

@@ -54,14 +54,14 @@ class _Checker:
         """Whether a state keeps its distances."""
         c = self.cfg
         return bool(
-            self.constraints.keeps_clear(self.vector(state), c.clearance, c.self_clearance)[0]
+            self.constraints.clearance.keeps(self.vector(state), c.clearance, c.self_clearance)[0]
         )
 
     def edge(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the states from a (excluded) to b (included) at `edge_step` keep clear."""
         c = self.cfg
         n = max(int(np.ceil(np.abs(b - a).max() / c.edge_step)), 1)
-        return self.constraints.keeps_clear_edge(a, b, n, c.clearance, c.self_clearance)
+        return self.constraints.clearance.keeps_edge(a, b, n, c.clearance, c.self_clearance)
 
 
 def joint_space(robot: RobotSpec) -> ob.RealVectorStateSpace:

@@ -6,8 +6,8 @@ import multiprocessing
 
 import pytest
 
+from blind_engine.loop.config import BlindCfg
 from blind_engine.loop.critique import Critique
-from blind_engine.loop.episode import BlindCfg
 from services.messages import SessionEnd, SolveRequest
 from services.scene_messages import observe_message, problem_message
 from services.session_worker import session_worker

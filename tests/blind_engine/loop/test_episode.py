@@ -11,8 +11,9 @@ from blind_engine.learning.birl import BirlCfg
 from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner
 from blind_engine.learning.safety import SafetyCfg
 from blind_engine.learning.segments import SegmentLearner
+from blind_engine.loop.config import BlindCfg
 from blind_engine.loop.critique import Accept, Candidate, Critique
-from blind_engine.loop.episode import BlindCfg, BlindEpisode, Motion, path_length
+from blind_engine.loop.episode import BlindEpisode, Motion, path_length
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.model import TaskModel
 from tests.blind_engine.task_models import make_graph, make_model, toy_cells, toy_ee

@@ -8,8 +8,8 @@ import itertools
 import numpy as np
 import pytest
 
+from blind_engine.loop.config import BlindCfg
 from blind_engine.loop.critique import Accept, Candidate, Critique
-from blind_engine.loop.episode import BlindCfg
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience

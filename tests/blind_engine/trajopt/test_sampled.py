@@ -59,15 +59,18 @@ def test_clearance_check_decides_as_the_exact_distances(planner: TrajOpt) -> Non
     )
     qs = np.clip(qs, robot.lower, robot.upper)
     for clearance in (0.0, 0.03):
-        fast = constraints.keeps_clear(qs, clearance, 0.0)
+        fast = constraints.clearance.keeps(qs, clearance, 0.0)
         exact = exact_clear(constraints, qs, clearance)
         assert 0.1 < exact.mean() < 0.9
         np.testing.assert_array_equal(fast, exact)
 
 
-def test_edge_check_decides_as_the_check_of_its_states(planner: TrajOpt) -> None:
+def test_edge_check_decides_as_the_check_of_its_states(
+    planner: TrajOpt, geometry: RobotGeometry
+) -> None:
     """The kernel's edge check, which interpolates and stops at the first blocked state, agrees
-    with the state check over the same interpolated states, edge for edge."""
+    with the state check over the same interpolated states, edge for edge; neither answers
+    before the problem's endpoints are known."""
     constraints = planner.constraints
     constraints.prepare(walls.START, walls.GOAL)
     robot = planner.robot
@@ -79,10 +82,13 @@ def test_edge_check_decides_as_the_check_of_its_states(planner: TrajOpt) -> None
         n = int(rng.integers(1, 40))
         states = a + (np.arange(1, n + 1) / n)[:, None] * (b - a)
         for clearance in (0.0, 0.03):
-            expected = bool(constraints.keeps_clear(states, clearance, 0.0).all())
-            assert constraints.keeps_clear_edge(a, b, n, clearance, 0.0) == expected
+            expected = bool(constraints.clearance.keeps(states, clearance, 0.0).all())
+            assert constraints.clearance.keeps_edge(a, b, n, clearance, 0.0) == expected
             verdicts.append(expected)
     assert 0.1 < np.mean(verdicts) < 0.9
+    unprepared = TrajectoryConstraints(geometry, planner.field, planner.cfg)
+    with pytest.raises(RuntimeError, match="endpoints first"):
+        unprepared.clearance.keeps(ends[:1], 0.0, 0.0)
 
 
 def test_path_is_clear_reproducible_and_laid_onto_its_edges(planner: TrajOpt) -> None:
