@@ -1,5 +1,5 @@
-"""The compiled kernels: distance-field queries, batched kinematics and the sampler's clearance
-check; the rest of the package is in pyproject.toml."""
+"""The compiled kernels: distance-field queries, batched kinematics, self-collision bounds and the
+sampler's clearance check; the rest of the package is in pyproject.toml."""
 
 from pybind11.setup_helpers import Pybind11Extension
 from setuptools import setup
@@ -16,6 +16,7 @@ setup(
         for name, source in (
             ("blind_engine.map._field", "blind_engine/map/_field.cpp"),
             ("blind_engine.robot._kinematics", "blind_engine/robot/_kinematics.cpp"),
+            ("blind_engine.robot._self_collision", "blind_engine/robot/_self_collision.cpp"),
             ("blind_engine.trajopt._clearance", "blind_engine/trajopt/_clearance.cpp"),
         )
     ]

@@ -94,6 +94,30 @@ class DistanceField:
         value, grad = self._kernel.query(p, near, refine)
         return value.reshape(lead), grad.reshape((*lead, 3))
 
+    def sphere_query(
+        self,
+        hubs: np.ndarray,
+        hub_radius: np.ndarray,
+        group: np.ndarray,
+        centres: np.ndarray,
+        radius: np.ndarray,
+        near: float,
+        refine: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances (M, K) of spheres to the map, and their gradients (M, K, 3), at M
+        configurations: spheres of radius (K,) at centres (M, K, 3), grouped by `group` (K,)
+        under bounding spheres of hub_radius (H,) at hubs (M, H, 3).
+
+        A sphere whose bounding sphere is at least `near` away (by `lower_bound`) reads that
+        bound with a zero gradient; the others are queried at `near` raised by the largest of
+        their radii, exactly below `refine` (M, K) raised by their own radius (default: below
+        that raised near). One compiled pass (`_field.cpp`); numpy's gathers cost more than
+        the queries.
+        """
+        return self._kernel.sphere_query(
+            hubs, hub_radius, group, centres, radius, float(near), refine
+        )
+
     def lower_bound(self, points: np.ndarray) -> np.ndarray:
         """A lower bound (...,) of the signed distance at points (..., 3), within twice half a
         voxel diagonal of it: the nearest voxel centre's value less half the diagonal (outside
@@ -177,39 +201,3 @@ def _distance_to_boxes(mask: np.ndarray, res: float) -> tuple[np.ndarray, np.nda
     grid = np.indices(mask.shape)
     gap = np.maximum(np.abs(grid - nearest) * res - 0.5 * res, 0.0)
     return np.sqrt(np.sum(gap**2, axis=0)), nearest.astype(np.int32)
-
-
-class FieldStack:
-    """Several distance fields of one voxel size answered in one call, each point naming its
-    field: the per-call cost of numpy, not the points, dominates small queries."""
-
-    def __init__(self, fields: list[DistanceField]) -> None:
-        if len({f.resolution for f in fields}) > 1:
-            raise ValueError(f"fields of one voxel size only, got {[f.resolution for f in fields]}")
-        self.fields = fields
-        self.resolution = fields[0].resolution if fields else 1.0
-        self._values = np.concatenate([f._values_flat for f in fields] or [np.zeros(0)])
-        self._offset = np.cumsum([0] + [f._values_flat.size for f in fields])[:-1]
-        self._first = np.array([f.first_centre for f in fields]).reshape(-1, 3)
-        self._upper = np.array([f._upper for f in fields]).reshape(-1, 3)
-        self._last = np.array([np.array(f.shape) - 1 for f in fields]).reshape(-1, 3)
-        self._strides = np.array([f._strides for f in fields]).reshape(-1, 3)
-        self._padding = np.array([f.padding for f in fields])
-
-    def _centre(self, points: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The nearest voxel centre's value (k,) of points (k, 3) in fields (k,), and their
-        distance outside their padded grids (k,)."""
-        first = self._first[field]
-        clamped = np.minimum(np.maximum(points, first), self._upper[field])
-        gap = points - clamped
-        outside = np.sqrt(np.einsum("ka,ka->k", gap, gap))
-        u = np.rint((clamped - first) / self.resolution)
-        u = np.minimum(np.maximum(u, 0), self._last[field]).astype(np.int64)
-        flat = self._offset[field] + np.einsum("ka,ka->k", u, self._strides[field])
-        return self._values[flat], outside
-
-    def lower_bound(self, points: np.ndarray, field: np.ndarray) -> np.ndarray:
-        """`DistanceField.lower_bound` at points (k, 3) in fields (k,)."""
-        centre, outside = self._centre(points, field)
-        inside = centre - HALF_DIAGONAL * self.resolution
-        return np.where(outside > 0, self._padding[field] + outside, inside)

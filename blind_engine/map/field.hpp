@@ -121,6 +121,25 @@ struct Field {
     return exact(p, grad);
   }
 
+  // DistanceField.lower_bound at one point: the nearest voxel centre's value less half a voxel
+  // diagonal inside the padded grid, the padding bound plus the distance outside it
+  double lower_bound(const double p[3]) const {
+    double clamped[3], gap[3];
+    for (int a = 0; a < 3; ++a) {
+      clamped[a] = std::min(std::max(p[a], first[a]), upper[a]);
+      gap[a] = p[a] - clamped[a];
+    }
+    const double outside = std::sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
+    if (!mixed || outside > 0) return padding + outside;
+    long long flat = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double u = std::nearbyint((clamped[a] - first[a]) / res);
+      flat += static_cast<long long>(std::min(std::max(u, 0.0), static_cast<double>(shape[a] - 1))) *
+              strides[a];
+    }
+    return values.data()[flat] - kHalfDiagonal * res;
+  }
+
   bool at_least(const double p[3], double threshold) const {
     double clamped[3], outside = 0.0;
     for (int a = 0; a < 3; ++a) {

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg, FieldStack
+from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg
 from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
+from blind_engine.robot._self_collision import SelfBounds
 from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.spheres import distance_outside
 
@@ -103,7 +104,9 @@ class SelfCollision:
         self._body_field = np.concatenate(
             [np.full(len(f[2]), i) for i, f in enumerate(self._fields)] or [np.zeros(0, dtype=int)]
         )
-        self._stack = FieldStack([f[1] for f in self._fields])
+        #: the bounds that choose which contacts to evaluate, compiled (`_self_collision.cpp`)
+        pairs, body, body_joint, body_field, fields = self.arrays()
+        self._kernel = SelfBounds(pairs, s.radius, body, body_joint, body_field, fields)
         first = len(self._link_pairs)
         groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
         for _, _, spheres, arms, _ in self._fields:
@@ -117,7 +120,7 @@ class SelfCollision:
     ) -> SelfContacts:
         """Contacts closer than `near` at every configuration of a batch, evaluated as `at`
         does."""
-        bound, _ = self._bounds(batch)
+        bound = self._kernel.bounds(batch.centres, batch.joint_rot, batch.joint_pos)
         found = self.at(batch, *np.nonzero(bound < near), refine)
         return _subset(found, found.value < near)
 
@@ -128,11 +131,11 @@ class SelfCollision:
         batch and each key whose distance along the segment may fall below `near` by the
         1-Lipschitz bound (f_a + f_b - |r_b - r_a|) / 2 (r: `relative`), evaluated as `at`
         does with `refine` raised by |r_b - r_a| (the first's config is the segment)."""
-        bound, relative = self._bounds(batch)
-        moved = _norm(relative[1:] - relative[:-1])
-        segment, key = np.nonzero(0.5 * (bound[:-1] + bound[1:] - moved) < near)
+        segment, key, moved = self._kernel.sweep(
+            batch.centres, batch.joint_rot, batch.joint_pos, near
+        )
         if refine is not None:
-            refine = refine + moved[segment, key]
+            refine = refine + moved
         return self.at(batch, segment, key, refine), self.at(batch, segment + 1, key, refine)
 
     def arrays(self) -> tuple:
@@ -140,29 +143,6 @@ class SelfCollision:
         and field (B,) each; the body fields' `DistanceField.arrays`."""
         fields = [f[1].arrays() for f in self._fields]
         return self._pairs, self._body, self._body_joint, self._body_field, fields
-
-    def _bounds(self, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
-        """Lower bounds (M, keys) of every contact's distance at every configuration of a batch
-        (the body fields' cheap ones), and the contacts' relative positions (M, keys, 3)."""
-        s = self.kinematics.spheres
-        i, j = self._pairs[:, 0], self._pairs[:, 1]
-        pair = batch.centres[:, i] - batch.centres[:, j]
-        local = self._local(batch)
-        m = len(batch.centres)
-        body = self._stack.lower_bound(local.reshape(-1, 3), np.tile(self._body_field, m))
-        bound = np.concatenate(
-            [
-                _norm(pair) - s.radius[i] - s.radius[j],
-                body.reshape(m, len(self._body)) - s.radius[self._body],
-            ],
-            axis=1,
-        )
-        return bound, np.concatenate([pair, local], axis=1)
-
-    def _local(self, batch: KinematicsBatch) -> np.ndarray:
-        """Centres (M, body keys, 3) of the body keys' spheres in their body joint's frame."""
-        rot, pos = batch.joint_rot[:, self._body_joint], batch.joint_pos[:, self._body_joint]
-        return np.einsum("mkba,mkb->mka", rot, batch.centres[:, self._body] - pos)
 
     def at(
         self,
@@ -221,11 +201,6 @@ class SelfCollision:
         c, n = contacts, contacts.normal
         rows = self.kinematics.point_rows(batch, c.config, c.point_a, c.support_a, n)
         return rows - self.kinematics.point_rows(batch, c.config, c.point_b, c.support_b, n)
-
-
-def _norm(vectors: np.ndarray) -> np.ndarray:
-    """Euclidean norms (...,) of vectors (..., 3)."""
-    return np.sqrt(np.einsum("...a,...a->...", vectors, vectors))
 
 
 def _subset(contacts: SelfContacts, keep: np.ndarray) -> SelfContacts:

@@ -34,11 +34,14 @@ class ClearanceCheck:
         )
         self._end_map: np.ndarray | None = None
         self._end_self: np.ndarray | None = None
+        #: the relaxed clearances per (clearance, self_clearance) asked for since `relax`
+        self._relaxed: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     def relax(self, end_map: np.ndarray, end_self: np.ndarray) -> None:
         """The start's and goal's own distances: (2, moving spheres) to the map and (2, self
         contact keys) between links."""
         self._end_map, self._end_self = end_map.min(axis=0), end_self.min(axis=0)
+        self._relaxed = {}
 
     def keeps(self, qs: np.ndarray, clearance: float, self_clearance: float) -> np.ndarray:
         """Whether each configuration (M, dof) keeps `clearance` from the map and
@@ -56,4 +59,10 @@ class ClearanceCheck:
         """Clearance per moving sphere and per self contact, relaxed to the endpoints' own."""
         if self._end_map is None or self._end_self is None:
             raise RuntimeError("the clearance check needs a problem's endpoints first (relax)")
-        return np.minimum(clearance, self._end_map), np.minimum(self_clearance, self._end_self)
+        key = (clearance, self_clearance)
+        if key not in self._relaxed:
+            self._relaxed[key] = (
+                np.minimum(clearance, self._end_map),
+                np.minimum(self_clearance, self._end_self),
+            )
+        return self._relaxed[key]

@@ -95,22 +95,16 @@ class TrajectoryConstraints:
         is left zero). Sphere distances below `refine` (M, S') are exact, the others may be read
         from the field's table (default: all exact).
         """
-        s = self.kinematics.spheres
-        links, radius = self._moving_links, s.link_radius[self._moving_links]
-        hub = self.field.lower_bound(batch.link_centres[:, links]) - radius
-        value = hub[:, self._moving_link_of]
-        grad = np.zeros((*value.shape, 3))
-        m, k = np.nonzero(value < near)
-        if len(m):
-            sphere = self._moving[k]
-            r = s.radius[sphere]
-            v, g = self.field.query(
-                batch.centres[m, sphere],
-                near + r.max(),
-                None if refine is None else refine[m, k] + r,
-            )
-            value[m, k], grad[m, k] = v - r, g
-        return value, grad
+        s, links = self.kinematics.spheres, self._moving_links
+        return self.field.sphere_query(
+            batch.link_centres[:, links],
+            s.link_radius[links],
+            self._moving_link_of,
+            batch.centres[:, self._moving],
+            s.radius[self._moving],
+            near,
+            refine,
+        )
 
     def prepare(self, start: np.ndarray, goal: np.ndarray) -> None:
         """Required distances of this problem: d_s, relaxed near an endpoint that is closer.

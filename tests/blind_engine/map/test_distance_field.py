@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pytest
 
-from blind_engine.map.distance_field import FAR, HALF_DIAGONAL, DistanceField, FieldStack
+from blind_engine.map.distance_field import FAR, HALF_DIAGONAL, DistanceField
 from blind_engine.map.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 RES = 0.025
@@ -144,15 +144,32 @@ def test_refinement_is_exact_below_its_threshold_and_tabled_above() -> None:
     assert np.mean(tabled[~below]) > 0.5
 
 
-def test_a_stack_of_fields_answers_as_each_field() -> None:
+def test_sphere_query_answers_as_lower_bounds_then_queries() -> None:
+    """Spheres grouped under bounding spheres: the group's lower bound where it is far enough,
+    else the point query at near raised by the largest such radius, bit for bit."""
     rng = np.random.default_rng(8)
-    grids = [speckled_grid(rng), speckled_grid(rng)]
-    fields = [DistanceField(g) for g in grids]
-    stack = FieldStack(fields)
-    points = grids[0].origin + rng.uniform(-0.4, 1.4, (3000, 3))
-    which = rng.integers(0, 2, len(points))
-    expected = np.where(which == 0, fields[0].lower_bound(points), fields[1].lower_bound(points))
-    np.testing.assert_array_equal(stack.lower_bound(points, which), expected)
-    exact = np.where(which == 0, fields[0].distance(points), fields[1].distance(points))
-    assert np.all(expected <= exact + 1e-9)
-    assert np.all(expected >= exact - 2 * HALF_DIAGONAL * RES - 1e-9)
+    grid = speckled_grid(rng)
+    field = DistanceField(grid)
+    m, h, k = 30, 6, 40
+    hubs = grid.origin + rng.uniform(-0.2, 1.2, (m, h, 3))
+    hub_radius = rng.uniform(0.05, 0.15, h)
+    group = rng.integers(0, h, k)
+    centres = hubs[:, group] + rng.uniform(-0.05, 0.05, (m, k, 3))
+    radius = rng.uniform(0.01, 0.05, k)
+    refine = rng.uniform(-0.02, 0.08, (m, k))
+    near = 0.1
+    for fine in (None, refine):
+        value = (field.lower_bound(hubs) - hub_radius)[:, group]
+        grad = np.zeros((m, k, 3))
+        i, j = np.nonzero(value < near)
+        assert 0 < len(i) < m * k
+        raised = near + radius[j].max()
+        v, g = field.query(centres[i, j], raised, None if fine is None else fine[i, j] + radius[j])
+        value[i, j], grad[i, j] = v - radius[j], g
+        got = field.sphere_query(hubs, hub_radius, group, centres, radius, near, fine)
+        np.testing.assert_array_equal(got[0], value)
+        np.testing.assert_array_equal(got[1], grad)
+    with pytest.raises(ValueError, match="misshapen"):
+        field.sphere_query(hubs, hub_radius, group, centres[:, :-1], radius, near)
+    with pytest.raises(ValueError, match="out of range"):
+        field.sphere_query(hubs, hub_radius, group + h, centres, radius, near)

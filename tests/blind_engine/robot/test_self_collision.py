@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blind_engine.robot.kinematics import SphereKinematics
+from blind_engine.map.distance_field import HALF_DIAGONAL
+from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.self_collision import SelfCollision, SelfContacts
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import TUCK, planning_spec
@@ -73,3 +74,60 @@ def test_segment_bound_is_below_every_distance_along_the_segment(model: SelfColl
         middle = qs[a.config] + s * (qs[b.config] - qs[a.config])
         inner = model.at(kin.evaluate(middle), np.arange(len(a.key)), a.key)
         assert np.all(bound <= inner.value + 1e-3)
+
+
+def _numpy_bounds(model: SelfCollision, batch: KinematicsBatch) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds' definition in numpy: sphere pair distances, and the body keys' centres in
+    their joint's frame read at the nearest voxel centre of their field less half a diagonal."""
+    radius = model.kinematics.spheres.radius
+    pairs, body, body_joint, body_field, fields = model.arrays()
+    i, j = pairs[:, 0], pairs[:, 1]
+    pair = batch.centres[:, i] - batch.centres[:, j]
+    rot, pos = batch.joint_rot[:, body_joint], batch.joint_pos[:, body_joint]
+    local = np.einsum("mkba,mkb->mka", rot, batch.centres[:, body] - pos)
+    lower = np.empty(local.shape[:2])
+    for f, (values, _, _, first, upper, shape, res, padding) in enumerate(fields):
+        mine = body_field == f
+        p = local[:, mine]
+        clamped = np.minimum(np.maximum(p, first), upper)
+        outside = np.sqrt(np.einsum("...a,...a->...", p - clamped, p - clamped))
+        u = np.clip(np.rint((clamped - first) / res), 0, shape - 1).astype(np.int64)
+        flat = u @ np.array([shape[1] * shape[2], shape[2], 1])
+        inside = values[flat] - HALF_DIAGONAL * res
+        lower[:, mine] = np.where(outside > 0, padding + outside, inside)
+    bound = np.concatenate(
+        [
+            np.sqrt(np.einsum("...a,...a->...", pair, pair)) - radius[i] - radius[j],
+            lower - radius[body],
+        ],
+        axis=1,
+    )
+    return bound, np.concatenate([pair, local], axis=1)
+
+
+def test_compiled_bounds_choose_the_keys_their_numpy_definition_chooses(
+    model: SelfCollision,
+) -> None:
+    """The compiled kernel picks, at configurations and along segments, exactly the keys the
+    bounds' numpy definition picks, and reports the same motion of their relative positions."""
+    kin, robot = model.kinematics, model.kinematics.robot
+    rng = np.random.default_rng(2)
+    qs = np.linspace(TUCK, rng.uniform(robot.lower, robot.upper), 30)
+    qs = np.vstack([qs, rng.uniform(robot.lower, robot.upper, (30, robot.dof))])
+    batch = kin.evaluate(qs)
+    bound, relative = _numpy_bounds(model, batch)
+    near = 0.05
+    contacts = model.contacts(batch, near)
+    chosen = model.at(batch, *np.nonzero(bound < near))
+    keep = chosen.value < near
+    np.testing.assert_array_equal(contacts.config, chosen.config[keep])
+    np.testing.assert_array_equal(contacts.key, chosen.key[keep])
+    moved = np.sqrt(np.einsum("...a,...a->...", *(2 * [relative[1:] - relative[:-1]])))
+    segment, key = np.nonzero(0.5 * (bound[:-1] + bound[1:] - moved) < near)
+    assert len(segment) > 100
+    a, b = model.sweep(batch, near, refine=0.0)
+    np.testing.assert_array_equal(a.config, segment)
+    np.testing.assert_array_equal(a.key, key)
+    np.testing.assert_array_equal(b.config, segment + 1)
+    exact = model.at(batch, segment, key, moved[segment, key])
+    np.testing.assert_array_equal(a.value, exact.value)
