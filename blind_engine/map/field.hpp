@@ -129,13 +129,14 @@ struct Field {
       clamped[a] = std::min(std::max(p[a], first[a]), upper[a]);
       gap[a] = p[a] - clamped[a];
     }
-    const double outside = std::sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]);
+    // summed as numpy's einsum sums three terms, (x^2 + z^2) + y^2, for the same last bit
+    const double outside = std::sqrt((gap[0] * gap[0] + gap[2] * gap[2]) + gap[1] * gap[1]);
     if (!mixed || outside > 0) return padding + outside;
     long long flat = 0;
     for (int a = 0; a < 3; ++a) {
       const double u = std::nearbyint((clamped[a] - first[a]) / res);
-      flat += static_cast<long long>(std::min(std::max(u, 0.0), static_cast<double>(shape[a] - 1))) *
-              strides[a];
+      const double last = static_cast<double>(shape[a] - 1);
+      flat += static_cast<long long>(std::min(std::max(u, 0.0), last)) * strides[a];
     }
     return values.data()[flat] - kHalfDiagonal * res;
   }

@@ -17,6 +17,10 @@ using blind::Field;
 using blind::Ints;
 namespace py = pybind11;
 
+// Euclidean norm, summed as numpy's einsum sums three terms ((x^2 + z^2) + y^2), so that the
+// last bit is numpy's too
+double norm(const double d[3]) { return std::sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1]); }
+
 // a Field from DistanceField.arrays()
 Field field_of(const py::tuple& f) {
   return Field(f[0].cast<Doubles>(), f[1].cast<Doubles>(), f[2].cast<blind::Floats>(),
@@ -44,7 +48,8 @@ class SelfBounds {
     const py::ssize_t m = check(centres, rot, pos), k = keys();
     Doubles out({m, static_cast<py::ssize_t>(k)});
     std::vector<double> relative(3 * k);
-    for (py::ssize_t c = 0; c < m; ++c) fill(centres, rot, pos, c, out.mutable_data(c, 0), relative);
+    for (py::ssize_t c = 0; c < m; ++c)
+      fill(centres, rot, pos, c, out.mutable_data(c, 0), relative);
     return out;
   }
 
@@ -60,7 +65,7 @@ class SelfBounds {
       for (py::ssize_t j = 0; j < k; ++j) {
         const double d[3] = {rel_b[3 * j] - rel_a[3 * j], rel_b[3 * j + 1] - rel_a[3 * j + 1],
                              rel_b[3 * j + 2] - rel_a[3 * j + 2]};
-        const double moved = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        const double moved = norm(d);
         if (0.5 * (bound_a[j] + bound_b[j] - moved) < near) {
           segment.push_back(c);
           key.push_back(j);
@@ -97,7 +102,7 @@ class SelfBounds {
       const double* b = centre + 3 * pr[2 * k + 1];
       double* d = relative.data() + 3 * k;
       for (int x = 0; x < 3; ++x) d[x] = a[x] - b[x];
-      bound[k] = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) - r[pr[2 * k]] - r[pr[2 * k + 1]];
+      bound[k] = norm(d) - r[pr[2 * k]] - r[pr[2 * k + 1]];
     }
     const long long* bs = body_.data();
     const long long* bj = body_joint_.data();

@@ -120,9 +120,13 @@ class SelfCollision:
     ) -> SelfContacts:
         """Contacts closer than `near` at every configuration of a batch, evaluated as `at`
         does."""
-        bound = self._kernel.bounds(batch.centres, batch.joint_rot, batch.joint_pos)
-        found = self.at(batch, *np.nonzero(bound < near), refine)
+        found = self.at(batch, *np.nonzero(self.bounds(batch) < near), refine)
         return _subset(found, found.value < near)
+
+    def bounds(self, batch: KinematicsBatch) -> np.ndarray:
+        """Lower bounds (M, keys) of every contact's distance at every configuration of a batch:
+        sphere pair distances, and the body fields' nearest-centre bounds (compiled)."""
+        return self._kernel.bounds(batch.centres, batch.joint_rot, batch.joint_pos)
 
     def sweep(
         self, batch: KinematicsBatch, near: float, refine: float | None = None

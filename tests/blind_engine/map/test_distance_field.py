@@ -150,8 +150,9 @@ def test_sphere_query_answers_as_lower_bounds_then_queries() -> None:
     rng = np.random.default_rng(8)
     grid = speckled_grid(rng)
     field = DistanceField(grid)
-    m, h, k = 30, 6, 40
-    hubs = grid.origin + rng.uniform(-0.2, 1.2, (m, h, 3))
+    m, h, k = 200, 40, 60  # enough hubs outside for the last bit of their bound to show
+    # some hubs beyond the padded grid (its lower bound there is the distance outside)
+    hubs = grid.origin + rng.uniform(-0.6, 1.6, (m, h, 3))
     hub_radius = rng.uniform(0.05, 0.15, h)
     group = rng.integers(0, h, k)
     centres = hubs[:, group] + rng.uniform(-0.05, 0.05, (m, k, 3))
@@ -163,6 +164,7 @@ def test_sphere_query_answers_as_lower_bounds_then_queries() -> None:
         grad = np.zeros((m, k, 3))
         i, j = np.nonzero(value < near)
         assert 0 < len(i) < m * k
+        assert np.any(value > 0.3)
         raised = near + radius[j].max()
         v, g = field.query(centres[i, j], raised, None if fine is None else fine[i, j] + radius[j])
         value[i, j], grad[i, j] = v - radius[j], g

@@ -108,14 +108,15 @@ def _numpy_bounds(model: SelfCollision, batch: KinematicsBatch) -> tuple[np.ndar
 def test_compiled_bounds_choose_the_keys_their_numpy_definition_chooses(
     model: SelfCollision,
 ) -> None:
-    """The compiled kernel picks, at configurations and along segments, exactly the keys the
-    bounds' numpy definition picks, and reports the same motion of their relative positions."""
+    """The compiled bounds are their numpy definition's, bit for bit, and pick the same keys at
+    configurations and along segments."""
     kin, robot = model.kinematics, model.kinematics.robot
     rng = np.random.default_rng(2)
     qs = np.linspace(TUCK, rng.uniform(robot.lower, robot.upper), 30)
     qs = np.vstack([qs, rng.uniform(robot.lower, robot.upper, (30, robot.dof))])
     batch = kin.evaluate(qs)
     bound, relative = _numpy_bounds(model, batch)
+    np.testing.assert_array_equal(model.bounds(batch), bound)
     near = 0.05
     contacts = model.contacts(batch, near)
     chosen = model.at(batch, *np.nonzero(bound < near))
