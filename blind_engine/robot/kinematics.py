@@ -16,6 +16,7 @@ import pinocchio as pin
 from blind_engine.robot._kinematics import Chain
 from blind_engine.robot.spec import RobotSpec
 from blind_engine.robot.spheres import SphereCfg, cover_robot
+from blind_engine.robot.vectors import cross
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,7 +96,7 @@ class SphereKinematics:
         """Rows (K, dof): derivative of normal . p for points (K, 3) moved by the joints in
         support (K, dof) at configurations config (K,)."""
         rows = np.einsum("ka,kad->kd", normal, batch.jv[config])
-        rows += np.einsum("ka,kad->kd", _cross(points, normal), batch.jw[config])
+        rows += np.einsum("ka,kad->kd", cross(points, normal), batch.jw[config])
         return rows * support
 
     def point_jacobians(
@@ -104,7 +105,7 @@ class SphereKinematics:
         """Positional Jacobians (K, 3, dof) of sphere centres at (config, sphere) index pairs."""
         c = batch.centres[config, sphere]
         jw = batch.jw[config]
-        return (batch.jv[config] + _cross(jw, c[:, :, None])) * self.support[sphere][:, None, :]
+        return (batch.jv[config] + cross(jw, c[:, :, None])) * self.support[sphere][:, None, :]
 
 
 def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray, bool]]:
@@ -119,16 +120,3 @@ def _joint_axes(model: pin.Model, data: pin.Data) -> dict[int, tuple[np.ndarray,
         prismatic = bool(np.linalg.norm(column[3:]) < 1e-9)
         axes[j] = (column[:3] if prismatic else column[3:], prismatic)
     return axes
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross products along axis 1 of arrays (M, 3, ...) that broadcast, as np.cross computes
-    them (np.cross costs ~20-60 us a call in overhead)."""
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )

@@ -24,6 +24,7 @@ from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
 from blind_engine.robot._self_collision import SelfBounds
 from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.spheres import distance_outside
+from blind_engine.robot.vectors import norms
 
 #: voxel size of the body fields, metres (the voxelisation adds at most half of it)
 BODY_RESOLUTION: float = 0.02
@@ -178,7 +179,7 @@ class SelfCollision:
         (pair,) = np.nonzero(key < len(self._pairs))
         m, i, j = config[pair], self._pairs[key[pair], 0], self._pairs[key[pair], 1]
         diff = batch.centres[m, i] - batch.centres[m, j]
-        dist = np.linalg.norm(diff, axis=1)
+        dist = norms(diff)
         out.value[pair] = dist - s.radius[i] - s.radius[j]
         out.relative[pair], out.axes[pair] = diff, np.eye(3)
         out.normal[pair] = diff / np.maximum(dist, 1e-12)[:, None]

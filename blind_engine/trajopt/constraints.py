@@ -32,6 +32,7 @@ from blind_engine.map.distance_field import DistanceField
 from blind_engine.robot.geometry import RobotGeometry
 from blind_engine.robot.kinematics import KinematicsBatch
 from blind_engine.robot.self_collision import SelfContacts
+from blind_engine.robot.vectors import norms
 from blind_engine.trajopt.clearance import ClearanceCheck
 from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.qp import PenaltyRows
@@ -72,7 +73,7 @@ class TrajectoryConstraints:
         than `sweep_step` (at most `max_substeps`), and the goal last."""
         c = self.cfg
         ends = waypoints.centres[:, self._moving]
-        chord = np.linalg.norm(np.diff(ends, axis=0), axis=2).max(axis=1)
+        chord = norms(np.diff(ends, axis=0)).max(axis=1)
         n = np.clip(np.ceil(chord / c.sweep_step).astype(int) - 1, c.substeps, c.max_substeps) + 1
         seg = np.append(np.repeat(np.arange(c.n_steps), n), c.n_steps - 1)
         first = np.cumsum(n) - n
@@ -148,9 +149,10 @@ class TrajectoryConstraints:
         2 of 20 this way."""
         c = self.cfg
         centres = batch.centres[:, self._moving]
-        step = np.linalg.norm(np.diff(centres, axis=0), axis=2)
-        moved = np.maximum(np.pad(step, ((1, 0), (0, 0))), np.pad(step, ((0, 1), (0, 0))))
-        moved[[0, -1]] = 0.0  # start and goal are fixed; their neighbours cover the motion
+        step = norms(np.diff(centres, axis=0))
+        # start and goal are fixed (0); their neighbours cover the motion
+        moved = np.zeros((len(step) + 1, step.shape[1]))
+        np.maximum(step[:-1], step[1:], out=moved[1:-1])
         swept = np.maximum(c.safe_distance, 0.5 * moved)
         return self._relaxed(swept, c.safe_distance, self._end_env, from_start[:, None])
 
@@ -166,7 +168,7 @@ class TrajectoryConstraints:
         c, sc = self.cfg, self.self_collision
         a, b = sc.sweep(waypoints, c.self_distance + c.margin, c.self_distance + c.exact_band)
         segment, key = a.config, a.key
-        moved = np.linalg.norm(b.relative - a.relative, axis=1)
+        moved = norms(b.relative - a.relative)
         required = self._relaxed(
             np.full(len(key), c.self_distance),
             c.self_distance,
@@ -296,7 +298,7 @@ class TrajectoryConstraints:
         keep = slot[link] >= 0
         m, k, link, rank = m[keep], k[keep], link[keep], rank[keep]
         normal = ev.env_grad[m, k]
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        normal /= np.maximum(norms(normal), 1e-12)[:, None]
         grad = kin.normal_rows(ev.batch, m, self._moving[k], normal)
         segment = ev.seg[m]
         row = ((segment * links + slot[link]) * per) + rank
@@ -333,7 +335,7 @@ class TrajectoryConstraints:
         a = SelfContacts(*(x[index] for x in batch_fields(ev.self_a)))
         b = SelfContacts(*(x[index] for x in batch_fields(ev.self_b)))
         step = b.relative - a.relative
-        length = np.linalg.norm(step, axis=1, keepdims=True)
+        length = norms(step)[:, None]
         direction = np.where(ev.self_swept[index, None], step / np.maximum(length, 1e-12), 0.0)
         # d|r_b - r_a| / dq: the contacts' rows along the relative motion instead of the normal
         along_a = sc.rows(
