@@ -161,4 +161,11 @@ struct Field {
   }
 };
 
+// a Field from DistanceField.arrays()
+inline Field field_of(const py::tuple& f) {
+  return Field(f[0].cast<Doubles>(), f[1].cast<Doubles>(), f[2].cast<Floats>(),
+               f[3].cast<Doubles>(), f[4].cast<Doubles>(), f[5].cast<Ints>(), f[6].cast<double>(),
+               f[7].cast<double>());
+}
+
 }  // namespace blind

@@ -21,10 +21,9 @@ import numpy as np
 
 from blind_engine.map.distance_field import DistanceField, DistanceFieldCfg
 from blind_engine.map.occupancy import FREE, OCCUPIED, OccupancyGrid
-from blind_engine.robot._self_collision import SelfBounds
+from blind_engine.robot._self_collision import SelfDistances
 from blind_engine.robot.kinematics import KinematicsBatch, SphereKinematics
 from blind_engine.robot.spheres import distance_outside
-from blind_engine.robot.vectors import norms
 
 #: voxel size of the body fields, metres (the voxelisation adds at most half of it)
 BODY_RESOLUTION: float = 0.02
@@ -105,9 +104,17 @@ class SelfCollision:
         self._body_field = np.concatenate(
             [np.full(len(f[2]), i) for i, f in enumerate(self._fields)] or [np.zeros(0, dtype=int)]
         )
-        #: the bounds that choose which contacts to evaluate, compiled (`_self_collision.cpp`)
+        #: the bounds that choose which contacts to evaluate, and the contacts, compiled
+        #: (`_self_collision.cpp`)
         pairs, body, body_joint, body_field, fields = self.arrays()
-        self._kernel = SelfBounds(pairs, s.radius, body, body_joint, body_field, fields)
+        self._kernel = SelfDistances(pairs, s.radius, body, body_joint, body_field, fields)
+        #: the joints that move each point of a contact key, (n_keys, dof) each
+        self._support_a = np.concatenate(
+            [kinematics.support[pairs[:, 0]], kinematics.support[body]]
+        )
+        self._support_b = np.concatenate(
+            [kinematics.support[pairs[:, 1]], kinematics.joint_support[body_joint]]
+        )
         first = len(self._link_pairs)
         groups = [np.repeat(np.arange(first), np.diff(self._offsets))]
         for _, _, spheres, arms, _ in self._fields:
@@ -156,50 +163,27 @@ class SelfCollision:
         key: np.ndarray,
         refine: float | np.ndarray | None = None,
     ) -> SelfContacts:
-        """The contacts of given keys (K,) at given configurations (K,) of a batch. Distances to
-        the body fields below `refine` (a number or one per contact) are exact, the rest read
-        from the fields' tables (default: all exact)."""
-        kin, s = self.kinematics, self.kinematics.spheres
+        """The contacts of given keys (K,) at given configurations (K,) of a batch (compiled).
+        Distances to the body fields below `refine` (a number or one per contact) are exact, the
+        rest read from the fields' tables (default: all exact)."""
         config, key = np.asarray(config, dtype=np.int64), np.asarray(key, dtype=np.int64)
-        n, nv = len(key), kin.robot.model.nv
         if refine is not None:
-            refine = np.broadcast_to(np.asarray(refine, dtype=float), (n,))
-        out = SelfContacts(
+            refine = np.broadcast_to(np.asarray(refine, dtype=float), key.shape)
+        value, relative, axes, normal, point_a, point_b = self._kernel.at(
+            batch.centres, batch.joint_rot, batch.joint_pos, config, key, refine
+        )
+        return SelfContacts(
             config,
             key,
-            np.empty(n),
-            np.empty((n, 3)),
-            np.empty((n, 3, 3)),
-            np.empty((n, 3)),
-            np.empty((n, 3)),
-            np.empty((n, nv), dtype=bool),
-            np.empty((n, 3)),
-            np.empty((n, nv), dtype=bool),
+            value,
+            relative,
+            axes,
+            normal,
+            point_a,
+            self._support_a[key],
+            point_b,
+            self._support_b[key],
         )
-        (pair,) = np.nonzero(key < len(self._pairs))
-        m, i, j = config[pair], self._pairs[key[pair], 0], self._pairs[key[pair], 1]
-        diff = batch.centres[m, i] - batch.centres[m, j]
-        dist = norms(diff)
-        out.value[pair] = dist - s.radius[i] - s.radius[j]
-        out.relative[pair], out.axes[pair] = diff, np.eye(3)
-        out.normal[pair] = diff / np.maximum(dist, 1e-12)[:, None]
-        out.point_a[pair], out.support_a[pair] = batch.centres[m, i], kin.support[i]
-        out.point_b[pair], out.support_b[pair] = batch.centres[m, j], kin.support[j]
-        for joint, field, spheres, _, offset in self._fields:
-            (mine,) = np.nonzero((key >= offset) & (key < offset + len(spheres)))
-            m, sphere = config[mine], spheres[key[mine] - offset]
-            rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
-            world = batch.centres[m, sphere]
-            local = np.einsum("kba,kb->ka", rot, world - pos)
-            radius = s.radius[sphere]
-            exact = None if refine is None else refine[mine] + radius
-            value, grad = field.query(local, refine=exact)
-            out.value[mine] = value - radius
-            out.relative[mine], out.axes[mine] = local, rot
-            out.normal[mine] = np.einsum("kab,kb->ka", rot, grad)
-            out.point_a[mine], out.support_a[mine] = world, kin.support[sphere]
-            out.point_b[mine], out.support_b[mine] = world, kin.joint_support[joint]
-        return out
 
     def rows(self, batch: KinematicsBatch, contacts: SelfContacts) -> np.ndarray:
         """Rows (K, dof): derivative of each contact's distance with respect to the joints."""

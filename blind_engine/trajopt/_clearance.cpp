@@ -19,15 +19,9 @@ namespace {
 using blind::Chain;
 using blind::Doubles;
 using blind::Field;
+using blind::field_of;
 using blind::Ints;
 namespace py = pybind11;
-
-// a Field from DistanceField.arrays()
-Field field_of(const py::tuple& f) {
-  return Field(f[0].cast<Doubles>(), f[1].cast<Doubles>(), f[2].cast<blind::Floats>(),
-               f[3].cast<Doubles>(), f[4].cast<Doubles>(), f[5].cast<Ints>(), f[6].cast<double>(),
-               f[7].cast<double>());
-}
 
 class Clearance {
  public:

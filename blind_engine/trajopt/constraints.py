@@ -63,6 +63,11 @@ class TrajectoryConstraints:
         self._moving_links, self._moving_link_of = np.unique(
             self.kinematics.spheres.link[self._moving], return_inverse=True
         )
+        #: the moving spheres grouped by link, and where each link's group starts
+        self._by_link = np.argsort(self._moving_link_of, kind="stable")
+        self._link_starts = np.searchsorted(
+            self._moving_link_of[self._by_link], np.arange(len(self._moving_links))
+        )
         self._pair_groups = int(self.self_collision.key_group.max(initial=0)) + 1
         #: the sampled initialisation's validity check
         self.clearance = ClearanceCheck(geometry, self._moving, field)
@@ -208,10 +213,11 @@ class TrajectoryConstraints:
         # per segment, the sum of its map_rows largest link violations and of its self_rows
         # largest pair violations (a norm of the violations, so an exact penalty as l1 is, and
         # what the QP's rows model)
-        per_link = np.zeros((c.n_steps, len(self._moving_links)))
-        np.maximum.at(
-            per_link, (seg[:, None], self._moving_link_of[None, :]), np.maximum(env_req - env, 0.0)
-        )
+        # (maxima over each segment's configurations, then each link's spheres: seg is sorted
+        # and holds every segment; 0 where nothing is violated)
+        per_segment = np.maximum.reduceat(env_req - env, np.searchsorted(seg, np.arange(c.n_steps)))
+        per_link = np.maximum.reduceat(per_segment[:, self._by_link], self._link_starts, axis=1)
+        np.maximum(0.0, per_link, out=per_link)
         slf = np.maximum(self_req - self_clear, 0.0)
         per_pair = np.zeros((c.n_steps, self._pair_groups))
         np.maximum.at(per_pair, (self_a.config, self.self_collision.key_group[self_a.key]), slf)

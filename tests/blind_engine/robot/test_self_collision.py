@@ -132,3 +132,64 @@ def test_compiled_bounds_choose_the_keys_their_numpy_definition_chooses(
     np.testing.assert_array_equal(b.config, segment + 1)
     exact = model.at(batch, segment, key, moved[segment, key])
     np.testing.assert_array_equal(a.value, exact.value)
+
+
+def _numpy_at(
+    model: SelfCollision, batch: KinematicsBatch, config: np.ndarray, key: np.ndarray, refine
+) -> list[np.ndarray]:
+    """The contacts' numpy definition: sphere pairs from their centres, body keys from their
+    field's query in their joint's frame."""
+    kin, s, n = model.kinematics, model.kinematics.spheres, len(key)
+    pairs, body, body_joint, body_field, _ = model.arrays()
+    out = [np.empty(n), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))]
+    out += [np.empty((n, 3)), np.empty((n, 3))]
+    out += [np.empty((n, kin.robot.dof), dtype=bool), np.empty((n, kin.robot.dof), dtype=bool)]
+    value, relative, axes, normal, point_a, point_b, support_a, support_b = out
+    (pair,) = np.nonzero(key < len(pairs))
+    m, i, j = config[pair], pairs[key[pair], 0], pairs[key[pair], 1]
+    diff = batch.centres[m, i] - batch.centres[m, j]
+    dist = np.linalg.norm(diff, axis=1)
+    value[pair] = dist - s.radius[i] - s.radius[j]
+    relative[pair], axes[pair] = diff, np.eye(3)
+    normal[pair] = diff / np.maximum(dist, 1e-12)[:, None]
+    point_a[pair], point_b[pair] = batch.centres[m, i], batch.centres[m, j]
+    support_a[pair], support_b[pair] = kin.support[i], kin.support[j]
+    (mine,) = np.nonzero(key >= len(pairs))
+    b = key[mine] - len(pairs)
+    for f, (_, field, *_) in enumerate(model._fields):  # the body fields' DistanceFields
+        ours = b[body_field[b] == f]
+        here = mine[body_field[b] == f]
+        m, sphere, joint = config[here], body[ours], body_joint[ours]
+        rot, pos = batch.joint_rot[m, joint], batch.joint_pos[m, joint]
+        world = batch.centres[m, sphere]
+        local = np.einsum("kba,kb->ka", rot, world - pos)
+        radius = s.radius[sphere]
+        v, grad = field.query(local, refine=None if refine is None else refine[here] + radius)
+        value[here] = v - radius
+        relative[here], axes[here] = local, rot
+        normal[here] = np.einsum("kab,kb->ka", rot, grad)
+        point_a[here] = point_b[here] = world
+        support_a[here], support_b[here] = kin.support[sphere], kin.joint_support[joint]
+    return out
+
+
+def test_compiled_contacts_are_their_numpy_definition(model: SelfCollision) -> None:
+    """Contacts at chosen keys, bit for bit their numpy definition, exact or from the tables."""
+    kin, robot = model.kinematics, model.kinematics.robot
+    rng = np.random.default_rng(3)
+    batch = kin.evaluate(rng.uniform(robot.lower, robot.upper, (40, robot.dof)))
+    n_pairs = len(model.arrays()[0])
+    # as many body keys as pair keys: their gradients' last bits depend on the sums' order
+    key = np.concatenate(
+        [rng.integers(0, n_pairs, 3000), rng.integers(n_pairs, model.n_keys, 3000)]
+    )
+    config = rng.integers(0, 40, len(key))
+    for refine in (None, rng.uniform(-0.05, 0.1, len(key))):
+        got = model.at(batch, config, key, refine)
+        want = _numpy_at(model, batch, config, key, refine)
+        names = ("value", "relative", "axes", "normal", "point_a", "point_b")
+        names += ("support_a", "support_b")
+        for name, expected in zip(names, want, strict=True):
+            np.testing.assert_array_equal(getattr(got, name), expected, err_msg=name)
+    with pytest.raises(ValueError, match="out of range"):
+        model.at(batch, config[:1], np.array([model.n_keys]))
