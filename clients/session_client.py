@@ -43,6 +43,11 @@ log = logging.getLogger(__name__)
 #: events of a followed session waiting to be handled; more are dropped (with a log line)
 FOLLOWED: int = 256
 
+#: seconds between two asks for the live planners, repeated until they agree, before any is
+#: asked for a session: a new peer meets the others one by one, and a planner it has not met
+#: yet would be skipped (its first answer named one of two planners on loopback)
+PLANNERS_SETTLE: float = 0.3
+
 
 @dataclass
 class SessionLog:
@@ -88,7 +93,8 @@ def start_session(
     planner in turn (by id) until one takes it: a full, stopping or failing one refuses. The
     wait for a planner ends when stop is set (StopRequested); a solve request, once sent, is
     waited for (a session it started must be known to be cancelled)."""
-    names = alive(session, keys, "planner", planner or "*", cfg.planner_wait, stop)
+    settle = 0.0 if planner else PLANNERS_SETTLE
+    names = alive(session, keys, "planner", planner or "*", cfg.planner_wait, stop, settle)
     refusals = []
     for name in names:
         try:

@@ -221,14 +221,18 @@ def alive(
     ident: str,
     timeout: float,
     stop: threading.Event | None = None,
+    settle: float = 0.0,
 ) -> list[str]:
     """Ids of the live processes of a role matching ident (`*` for any), sorted; waits up to
     timeout s for one, since a process's declarations reach a new peer only after it connects
-    (StopRequested as soon as stop is set)."""
+    (StopRequested as soon as stop is set). With settle > 0, asks again settle s later until
+    two answers agree (within timeout): a new peer meets the others one by one, so its first
+    answer may lack some."""
     import zenoh
 
     prefix = keys.alive(role, "")
     deadline = time.monotonic() + timeout
+    seen: set[str] = set()
     while True:
         replies: queue.Queue[zenoh.Reply | None] = queue.Queue()
         handler = zenoh.handlers.Callback(replies.put, lambda put=replies.put: put(None))
@@ -237,8 +241,15 @@ def alive(
         while (reply := _next(replies, stop)) is not None:
             if reply.ok is not None:
                 names.add(str(reply.ok.key_expr)[len(prefix) :])
-        if names:
+        if names and (settle <= 0 or names == seen or time.monotonic() > deadline):
             return sorted(names)
+        if names:
+            seen = names
+            if stop is None:
+                time.sleep(settle)
+            elif stop.wait(settle):
+                raise StopRequested(f"stopped while waiting for {keys.alive(role, ident)}")
+            continue
         if time.monotonic() > deadline:
             alone = not (session.info.peers_zid() or session.info.routers_zid())
             hint = " (this process reaches no peer or router: is the world or router up?)"

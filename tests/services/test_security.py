@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from zenoh import CongestionControl
 
 from clients.credentials import Deployment, write_deployment
 from clients.processes import free_port
@@ -293,8 +294,9 @@ def test_oversized_messages_cost_the_planner_nothing(secure: Secure) -> None:
     huge = b"\x80" * (20 * 1024 * 1024)
     big = b"\x80" * (1024 * 1024)
     bob.put(secure.keys.critique(sid, "bob"), huge)
+    # blocking, so that zenoh's default of dropping under congestion cannot lose them all
     for _ in range(10):
-        bob.put(secure.keys.critique(sid, "bob"), big)
+        bob.put(secure.keys.critique(sid, "bob"), big, congestion_control=CongestionControl.BLOCK)
     _wait_log(secure, "planner", "over its limit of 16384 bytes")
     deadline = time.monotonic() + 60.0
     while (status := _status(secure, sid)).result is None:
