@@ -36,7 +36,7 @@ double norm_in_order(const double d[3]) {
 class SelfDistances {
  public:
   SelfDistances(Ints pairs, Doubles radius, Ints body, Ints body_joint, Ints body_field,
-             py::list fields)
+                py::list fields)
       : pairs_(pairs), radius_(radius), body_(body), body_joint_(body_joint),
         body_field_(body_field) {
     for (auto item : fields) fields_.push_back(field_of(item.cast<py::tuple>()));
