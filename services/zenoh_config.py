@@ -243,22 +243,16 @@ def alive(
                 names.add(str(reply.ok.key_expr)[len(prefix) :])
         if names and (settle <= 0 or names == seen or time.monotonic() > deadline):
             return sorted(names)
-        if names:
-            seen = names
-            if stop is None:
-                time.sleep(settle)
-            elif stop.wait(settle):
-                raise StopRequested(f"stopped while waiting for {keys.alive(role, ident)}")
-            continue
-        if time.monotonic() > deadline:
+        if not names and time.monotonic() > deadline:
             alone = not (session.info.peers_zid() or session.info.routers_zid())
             hint = " (this process reaches no peer or router: is the world or router up?)"
             raise RemoteError(
                 f"no {keys.alive(role, ident)} alive after {timeout} s{hint if alone else ''}"
             )
+        seen, pause = names, settle if names else 0.2
         if stop is None:
-            time.sleep(0.2)
-        elif stop.wait(0.2):
+            time.sleep(pause)
+        elif stop.wait(pause):
             raise StopRequested(f"stopped while waiting for {keys.alive(role, ident)}")
 
 

@@ -21,6 +21,12 @@ using Ints = py::array_t<long long, py::array::c_style | py::array::forcecast>;
 // half a voxel's diagonal, in voxels: distance_field.HALF_DIAGONAL
 constexpr double kHalfDiagonal = 0.87;
 
+// Euclidean norm of a 3-vector, summed as numpy's einsum sums three contiguous terms
+// ((x^2 + z^2) + y^2), so that code mirroring np.sqrt(np.einsum(...)) has its last bit too
+inline double einsum_norm(const double d[3]) {
+  return std::sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1]);
+}
+
 // a DistanceField's arrays: centre values (n,), nearest other-kind centres (n, 3) and the
 // value-and-gradient table (n, 4) (both empty when the grid holds one kind only), first and last
 // centre, shape, voxel size, padding bound
@@ -129,8 +135,7 @@ struct Field {
       clamped[a] = std::min(std::max(p[a], first[a]), upper[a]);
       gap[a] = p[a] - clamped[a];
     }
-    // summed as numpy's einsum sums three terms, (x^2 + z^2) + y^2, for the same last bit
-    const double outside = std::sqrt((gap[0] * gap[0] + gap[2] * gap[2]) + gap[1] * gap[1]);
+    const double outside = einsum_norm(gap);
     if (!mixed || outside > 0) return padding + outside;
     long long flat = 0;
     for (int a = 0; a < 3; ++a) {

@@ -24,11 +24,10 @@ using blind::field_of;
 using blind::Ints;
 namespace py = pybind11;
 
-// Euclidean norm, summed as numpy's einsum sums three contiguous terms ((x^2 + z^2) + y^2),
-// so that the last bit is numpy's too
-double norm(const double d[3]) { return std::sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1]); }
+using blind::einsum_norm;
 
-// the same summed in order, as np.linalg.norm and `vectors.norms` sum
+// Euclidean norm summed in order, as np.linalg.norm and `vectors.norms` sum (the bounds'
+// numpy used einsum: `einsum_norm`)
 double norm_in_order(const double d[3]) {
   return std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
 }
@@ -70,7 +69,7 @@ class SelfDistances {
       for (py::ssize_t j = 0; j < k; ++j) {
         const double d[3] = {rel_b[3 * j] - rel_a[3 * j], rel_b[3 * j + 1] - rel_a[3 * j + 1],
                              rel_b[3 * j + 2] - rel_a[3 * j + 2]};
-        const double moved = norm(d);
+        const double moved = einsum_norm(d);
         if (0.5 * (bound_a[j] + bound_b[j] - moved) < near) {
           segment.push_back(c);
           key.push_back(j);
@@ -162,7 +161,7 @@ class SelfDistances {
       const double* b = centre + 3 * pr[2 * k + 1];
       double* d = relative.data() + 3 * k;
       for (int x = 0; x < 3; ++x) d[x] = a[x] - b[x];
-      bound[k] = norm(d) - r[pr[2 * k]] - r[pr[2 * k + 1]];
+      bound[k] = einsum_norm(d) - r[pr[2 * k]] - r[pr[2 * k + 1]];
     }
     const long long* bs = body_.data();
     const long long* bj = body_joint_.data();
