@@ -1,5 +1,6 @@
-"""The compiled kernels: distance-field queries, batched kinematics, self-collision bounds and the
-sampler's clearance check; the rest of the package is in pyproject.toml."""
+"""The compiled kernels: the reward learner's DP, distance-field queries, batched kinematics,
+self-collision bounds and the sampler's clearance check; the rest of the package is in
+pyproject.toml."""
 
 from pybind11.setup_helpers import Pybind11Extension
 from setuptools import setup
@@ -14,6 +15,7 @@ setup(
             extra_compile_args=["-O3"],
         )
         for name, source in (
+            ("blind_engine.learning._dp", "blind_engine/learning/_dp.cpp"),
             ("blind_engine.map._field", "blind_engine/map/_field.cpp"),
             ("blind_engine.robot._kinematics", "blind_engine/robot/_kinematics.cpp"),
             ("blind_engine.robot._self_collision", "blind_engine/robot/_self_collision.cpp"),

@@ -78,6 +78,8 @@ def policy_walk(
     init (k,) for every chain, or (chains, k), snapped to the grid, defaults to all zeros.
     """
     k, C, L = model.features.shape[1], cfg.chains, cfg.chain_length
+    # feature columns as rows: a proposal gathers C of them contiguously
+    columns = np.ascontiguousarray(model.features.T)
     loglik = CritiqueLikelihood(QSolver(model), edges, good, cfg.alpha)
 
     def evaluate(rewards: np.ndarray) -> np.ndarray:
@@ -97,12 +99,13 @@ def policy_walk(
     samples, accepted = [], 0
     for t in range(L):
         i, sgn = coords[t], signs[t]
-        proposal = reward + model.features[:, i] * (sgn * cfg.step)
+        proposal = reward + columns[i].T * (sgn * cfg.step)
         lp_new = evaluate(proposal)
         take = (np.abs(m[chains, i] + sgn) <= limit) & (log_u[t] < lp_new - lp)
         if take.any():
             m[chains[take], i[take]] += sgn[take]
-            reward[:, take], lp[take] = proposal[:, take], lp_new[take]
+            np.copyto(reward, proposal, where=take[None, :])
+            lp[take] = lp_new[take]
             accepted += int(take.sum())
             better = take & (lp > best_lp)
             best_m[better], best_lp[better] = m[better], lp[better]

@@ -5,27 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from blind_engine.learning._dp import q_values
 from blind_engine.task.model import TaskModel
 
 
 class QSolver:
-    """Exact Q* of a TaskModel (deterministic, undiscounted, V(goal) = 0), one pass per height.
-
-    Batches of rewards run edge-major, (E, C), so that a pass is one contiguous block; a pass
-    whose sources all have the same number of actions (each height of a trellis-shaped G_exp)
-    takes its maxima over a reshaped block, several times faster than a segmented reduction.
-    """
+    """Exact Q* of a TaskModel (deterministic, undiscounted, V(goal) = 0) in one compiled pass
+    over its edges, which the model keeps in DP order (`_dp.q_values`), for one reward vector or
+    a batch laid out edge-major."""
 
     def __init__(self, model: TaskModel) -> None:
         self.model = model
         src = model.src
         first = np.concatenate([[True], src[1:] != src[:-1]])
-        self._passes = []
-        for sl in model.height_slices():
-            local_first = np.flatnonzero(first[sl])
-            widths = np.diff(np.append(local_first, sl.stop - sl.start))
-            width = int(widths[0]) if np.all(widths == widths[0]) else 0
-            self._passes.append((sl, local_first, src[sl][local_first], model.dst[sl], width))
         group = np.cumsum(first) - 1
         starts = np.flatnonzero(first)
         self.group_start = starts[group]
@@ -36,26 +28,14 @@ class QSolver:
         V (C, n) under a batch of rewards (C, E)."""
         reward = np.asarray(reward, dtype=float)
         if reward.ndim == 1:
-            V = np.zeros(self.model.n_nodes)
-            Q = np.empty(len(reward))
-            for sl, local_first, nodes, dst, _ in self._passes:
-                Q[sl] = reward[sl] + V[dst]
-                V[nodes] = np.maximum.reduceat(Q[sl], local_first)
-            return Q, V
+            Q, V = self.solve_edge_major(reward[:, None])
+            return Q[:, 0], V[:, 0]
         Q, V = self.solve_edge_major(np.ascontiguousarray(reward.T))
         return np.ascontiguousarray(Q.T), np.ascontiguousarray(V.T)
 
     def solve_edge_major(self, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Q (E, C) and V (n, C) under a batch of rewards laid out edge-major, (E, C)."""
-        V = np.zeros((self.model.n_nodes, reward.shape[1]))
-        Q = np.empty_like(reward)
-        for sl, local_first, nodes, dst, width in self._passes:
-            Q[sl] = reward[sl] + V[dst]
-            if width:
-                V[nodes] = Q[sl].reshape(len(nodes), width, -1).max(axis=1)
-            else:
-                V[nodes] = np.maximum.reduceat(Q[sl], local_first, axis=0)
-        return Q, V
+        return q_values(reward, self.model.src, self.model.dst, self.model.n_nodes)
 
 
 class CritiqueLikelihood:

@@ -6,7 +6,6 @@ Transitions are deterministic: an edge is an action. Built on the experience gra
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,8 +18,9 @@ from blind_engine.task.features import linear_reward
 class TaskModel:
     """A deterministic MDP on a DAG: nodes with end-effector poses, edges (actions) with features.
 
-    Edges are stored sorted by the source's height (longest edge count to the goal), so the
-    exact DP of Q* runs over contiguous slices, one numpy pass per height.
+    Edges are stored sorted by the source's height (longest edge count to the goal), then by
+    source, so the exact DP of Q* is one pass in edge order: every node's edges out come before
+    any edge into it.
     """
 
     #: end-effector position of each node, metres, shape (n, 3)
@@ -62,8 +62,6 @@ class TaskModel:
     edge_order: np.ndarray = field(init=False, repr=False)
     #: longest edge count from each node to the goal, shape (n,) (derived)
     height: np.ndarray = field(init=False, repr=False)
-    #: end of each height's edge slice, shape (max height,) (derived)
-    edge_cuts: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         n, E = len(self.positions), len(self.src)
@@ -95,10 +93,6 @@ class TaskModel:
         object.__setattr__(self, "edge_order", np.argsort(keys))
         object.__setattr__(self, "edge_keys", keys[self.edge_order])
         object.__setattr__(self, "height", height)
-        h = height[self.src]
-        object.__setattr__(
-            self, "edge_cuts", np.searchsorted(h, np.arange(1, h.max() + 1), side="right")
-        )
 
     @property
     def n_nodes(self) -> int:
@@ -121,11 +115,6 @@ class TaskModel:
         length and switch_cost if it switches trajectory, so that among paths a learner cannot
         tell apart the short ones that stay on one planned trajectory win."""
         return -self.length_weight * self.edge_length - self.switch_cost * self.switches
-
-    def height_slices(self) -> list[slice]:
-        """Edge slices by source height 1, 2, ...: each depends only on earlier ones in DP."""
-        cuts = np.concatenate([[0], self.edge_cuts])
-        return [slice(int(a), int(b)) for a, b in itertools.pairwise(cuts)]
 
     def edge_ids(self, path: tuple[int, ...]) -> np.ndarray:
         """Indices of the edges along a node path."""

@@ -13,6 +13,7 @@ from blind_engine.learning.learners import BirlLearner
 from blind_engine.learning.likelihood import CritiqueLikelihood, QSolver
 from blind_engine.task.experience import ExperienceCfg
 from blind_engine.task.model import TaskModel
+from tests.blind_engine.task.test_grid import build as build_grid
 from tests.blind_engine.task_models import dp_path, make_graph, make_model
 
 
@@ -33,6 +34,12 @@ def tiny_mdp() -> TaskModel:
         start=0,
         goal=3,
     )
+
+
+def trellis_model() -> TaskModel:
+    """A task model on a G_exp of 6 trajectories of 6 waypoints."""
+    start, goal = np.full(8, -0.5), np.full(8, 0.5)
+    return make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
 
 
 def direct_q(model: TaskModel, reward: np.ndarray) -> dict[tuple[int, int], float]:
@@ -79,8 +86,7 @@ def test_bad_likelihood_stays_finite_when_the_edge_dominates() -> None:
 
 
 def test_bad_critique_makes_the_critiqued_edge_less_rewarding() -> None:
-    start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    model = trellis_model()
     k = model.features.shape[1]
     path = dp_path(model, model.reward(np.zeros(k)))
     edges = model.edge_ids(path)
@@ -125,8 +131,7 @@ def test_bad_config_is_rejected() -> None:
 
 
 def test_batched_dp_and_likelihood_match_one_reward_at_a_time() -> None:
-    start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    model = trellis_model()
     solver = QSolver(model)
     rewards = np.random.default_rng(1).normal(size=(5, model.n_edges))
     Q, V = solver.solve(rewards)
@@ -142,9 +147,47 @@ def test_batched_dp_and_likelihood_match_one_reward_at_a_time() -> None:
         assert batched[c] == pytest.approx(lik(reward), rel=1e-12)
 
 
+def numpy_q_values(model: TaskModel, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Q (E, C) and V (n, C) of edge-major rewards by numpy, one pass per source height (a
+    reshaped maximum where the sources have equal widths, else a segmented one)."""
+    src, dst = model.src, model.dst
+    heights = model.height[src]
+    V = np.zeros((model.n_nodes, reward.shape[1]))
+    Q = np.empty_like(reward)
+    for h in np.unique(heights):
+        sl = slice(*np.flatnonzero(heights == h)[[0, -1]] + [0, 1])
+        first = np.flatnonzero(np.concatenate([[True], src[sl][1:] != src[sl][:-1]]))
+        widths = np.diff(np.append(first, sl.stop - sl.start))
+        Q[sl] = reward[sl] + V[dst[sl]]
+        nodes = src[sl][first]
+        if np.all(widths == widths[0]):
+            V[nodes] = Q[sl].reshape(len(nodes), widths[0], -1).max(axis=1)
+        else:
+            V[nodes] = np.maximum.reduceat(Q[sl], first, axis=0)
+    return Q, V
+
+
+@pytest.mark.parametrize("shape", ["trellis", "grid"])
+def test_compiled_dp_equals_numpys_passes_bit_for_bit(shape: str) -> None:
+    model = trellis_model() if shape == "trellis" else build_grid()[0]
+    rng = np.random.default_rng(3)
+    # generic rewards, ties (values on a coarse grid), a column with NaN and one with -inf
+    reward = rng.normal(size=(model.n_edges, 8))
+    reward[:, 1:] = np.round(reward[:, 1:], 1)
+    reward[rng.random(model.n_edges) < 0.002, 2] = np.nan
+    reward[rng.random(model.n_edges) < 0.05, 3] = -np.inf
+    Q, V = QSolver(model).solve_edge_major(reward)
+    Q_np, V_np = numpy_q_values(model, reward)
+    np.testing.assert_array_equal(Q, Q_np)
+    np.testing.assert_array_equal(V, V_np)
+    assert np.isnan(V[:, 2]).any() and not np.isnan(V[:, 2]).all()
+    q, v = QSolver(model).solve(reward[:, 0])
+    np.testing.assert_array_equal(q, Q_np[:, 0])
+    np.testing.assert_array_equal(v, V_np[:, 0])
+
+
 def test_chains_run_side_by_side_pool_their_samples_and_are_reproducible() -> None:
-    start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    model = trellis_model()
     edges = model.edge_ids(dp_path(model, model.reward(np.zeros(model.features.shape[1]))))
     good = np.arange(len(edges)) % 2 == 0
     cfg = BirlCfg(chains=4, chain_length=200, burn_in=40, thin=8)
@@ -157,8 +200,7 @@ def test_chains_run_side_by_side_pool_their_samples_and_are_reproducible() -> No
 
 
 def test_bad_labels_accumulate_and_good_ones_do_not_cancel_them() -> None:
-    start, goal = np.full(8, -0.5), np.full(8, 0.5)
-    model = make_model(make_graph(cfg=ExperienceCfg(waypoints=6), n_trajectories=6), start, goal)
+    model = trellis_model()
     edges = model.edge_ids(dp_path(model, model.reward(np.zeros(model.features.shape[1]))))
     learner = BirlLearner(model, BirlCfg(chain_length=50, burn_in=10), bad_edge_penalty=5.0)
     rng = np.random.default_rng(0)
