@@ -4,10 +4,11 @@
 // pass in edge order reads only finished values. numpy's passes per height (a segmented
 // reduction on the workspace grid) cost PolicyWalk ~0.5 ms a proposal there; this mirrors them
 // operation for operation (one addition per Q, numpy.maximum's NaN rule and tie order), so
-// the values are the same to the bit (tests/blind_engine/learning/test_likelihood.py).
+// the values are the same to the bit (tests/blind_engine/learning/test_birl.py).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
