@@ -26,8 +26,8 @@ METHODS: tuple[str, ...] = (
 #: guidance targets taken from a collision-free trajectory
 N_TARGETS: int = 7
 #: initialisations tried by TrajOpt on the full world before a variation counts as infeasible:
-#: its default one, then sampled paths of other seeds (random via-points as TRAJOPT's where the
-#: sampler finds none)
+#: the straight line, then random via-points as TRAJOPT's (the schedule of the figure before the
+#: planning-speed work, which the target of >= 0.95 compares with)
 FULL_WORLD_ATTEMPTS: int = 12
 
 
@@ -134,16 +134,14 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     randomised, cpu = _timed(seen.solve, start, goal, init)
     out["trajopt_random"] = _record(randomised, safe(randomised.trajectory), cpu)
     # the world is feasible if TrajOpt that sees all of it finds a safe motion from one of a few
-    # initialisations (its default, then sampled paths of other seeds, else random via-points);
-    # time and iterations are those of the last attempt
+    # initialisations (the straight line, then random via-points); time and iterations are
+    # those of the last attempt
     for attempt in range(FULL_WORLD_ATTEMPTS):
-        init = None
+        init = "straight"
         if attempt:
-            init = full.sampled_trajectory(start, goal, seed=full.cfg.sampling.seed + attempt)
-            if init is None:
-                init = random_initial_trajectory(
-                    start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
-                )
+            init = random_initial_trajectory(
+                start, goal, seen.cfg.n_steps, robot.lower, robot.upper, rng
+            )
         world, cpu = _timed(full.solve, start, goal, init)
         world_safe = world.success and safe(world.trajectory)
         if world_safe:
