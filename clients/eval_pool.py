@@ -6,6 +6,9 @@ seeded by itself, so the records are the same on every engine."""
 from __future__ import annotations
 
 import json
+import os
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -34,6 +37,22 @@ def _attempt(job: Callable[[Any, EvalCfg], dict], item: Any, cfg: EvalCfg) -> di
         }
 
 
+#: seconds between a worker's checks that the evaluation that started it is still there
+PARENT_POLL: float = 1.0
+
+
+def _exit_with_parent(parent: int) -> None:
+    """In a worker: end this process once the evaluation that started it is gone (killed, or
+    stopped by a signal it could not turn into a clean shutdown), rather than run on its jobs."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 class Engine(Protocol):
     """Where the evaluation's jobs run: this machine's worker processes, or a cluster."""
 
@@ -46,7 +65,8 @@ class Engine(Protocol):
 
 @dataclass(frozen=True)
 class LocalEngine:
-    """Spawned worker processes of this machine (one: the jobs run in this process)."""
+    """Spawned worker processes of this machine (one: the jobs run in this process); a
+    worker ends by itself when the evaluation's process is gone."""
 
     workers: int
 
@@ -59,7 +79,10 @@ class LocalEngine:
                 yield _attempt(job, item, cfg)
             return
         pool = ProcessPoolExecutor(
-            max_workers=min(self.workers, len(items)), mp_context=get_context("spawn")
+            max_workers=min(self.workers, len(items)),
+            mp_context=get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
         )
         try:
             pending = {pool.submit(_attempt, job, item, cfg) for item in items}

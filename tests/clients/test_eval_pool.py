@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -47,3 +53,59 @@ def test_dask_needs_a_scheduler_and_only_dask_takes_one(capsys) -> None:
     assert "--scheduler" in capsys.readouterr().err
     assert main(["eval", "--scheduler", "tcp://x:1", "--out", "unused"]) == 2
     assert "for --engine dask" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    """Pids of the live processes whose parent is pid that run a spawned multiprocessing worker
+    (read from /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        # the fields after the command's name in parentheses: state, ppid, ...
+        state, ppid = stat.rsplit(")", 1)[1].split()[:2]
+        if int(ppid) == pid and state != "Z" and b"spawn_main" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_local_workers_end_when_the_evaluation_is_killed(tmp_path: Path) -> None:
+    """SIGKILL of `blind eval` (or a SIGTERM, which ends it as abruptly) leaves no worker
+    running its jobs on: each one notices that its parent is gone and exits."""
+    argv = [sys.executable, "-m", "clients.cli", "eval", "--tasks", "stove", "--methods"]
+    argv += ["trajopt", "--variations", "0-3", "--runs", "1", "--workers", "2", "--no-progress"]
+    child = subprocess.Popen([*argv, "--out", str(tmp_path / "eval")], stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(workers := _children(child.pid)) < 2:
+            assert time.monotonic() < deadline and child.poll() is None, "no workers started"
+            time.sleep(0.1)
+        child.kill()
+        child.wait()
+        deadline = time.monotonic() + 10.0
+        alive = workers
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.2)
+            alive = [w for w in workers if Path(f"/proc/{w}").exists() and not _zombie(w)]
+        assert alive == [], "workers outlived the evaluation"
+    finally:
+        child.kill()
+        child.wait()
+        for worker in workers:  # a failure here must not leave them to load the machine
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(worker, signal.SIGKILL)
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return False
