@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from clients.cli_args import given
-from clients.processes import ProcessGroup, free_port
+from clients.processes import ProcessGroup, free_port, spawned_workers
 from services.messages import SERVICE_ENDS, CandidateMsg, SolveRequest
 from services.zenoh_config import Keys, ZenohCfg, alive, open_session
 
@@ -74,22 +74,6 @@ def _rss_mb(pid: int) -> float:
     return 0.0
 
 
-def _session_workers(parents: set[int]) -> list[int]:
-    """Pids of the session workers (spawned children running `spawn_main`) of the planners."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
-            if ppid in parents and b"spawn_main" in (entry / "cmdline").read_bytes():
-                found.append(int(entry.name))
-        except (OSError, ValueError):
-            continue
-    return found
-
-
 class Memory:
     """Peak resident memory of the planners and of each session worker, sampled twice a second."""
 
@@ -108,7 +92,7 @@ class Memory:
             }
             for pid in planners:
                 self.planners[pid] = max(self.planners.get(pid, 0.0), _rss_mb(pid))
-            for pid in _session_workers(planners):
+            for pid in spawned_workers(planners):
                 self.workers[pid] = max(self.workers.get(pid, 0.0), _rss_mb(pid))
 
     def stop(self) -> None:

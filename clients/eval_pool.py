@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import threading
-import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -20,6 +18,7 @@ from typing import Any, Protocol
 from tqdm import tqdm
 
 from clients.eval_plan import ERRORS_FILE, Episode, EvalCfg
+from services.zenoh_config import die_with_parent
 
 
 def _attempt(job: Callable[[Any, EvalCfg], dict], item: Any, cfg: EvalCfg) -> dict[str, Any]:
@@ -37,20 +36,12 @@ def _attempt(job: Callable[[Any, EvalCfg], dict], item: Any, cfg: EvalCfg) -> di
         }
 
 
-#: seconds between a worker's checks that the evaluation that started it is still there
-PARENT_POLL: float = 1.0
-
-
-def _exit_with_parent(parent: int) -> None:
-    """In a worker: end this process once the evaluation that started it is gone (killed, or
-    stopped by a signal it could not turn into a clean shutdown), rather than run on its jobs."""
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(PARENT_POLL)
+def _die_with(parent: int) -> None:
+    """In a worker: end with the evaluation that started it (killed, or ended by a signal
+    without a clean shutdown), rather than run on its jobs; also if it is gone already."""
+    die_with_parent()
+    if os.getppid() != parent:
         os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 class Engine(Protocol):
@@ -66,7 +57,7 @@ class Engine(Protocol):
 @dataclass(frozen=True)
 class LocalEngine:
     """Spawned worker processes of this machine (one: the jobs run in this process); a
-    worker ends by itself when the evaluation's process is gone."""
+    worker ends when the evaluation's process does."""
 
     workers: int
 
@@ -81,7 +72,7 @@ class LocalEngine:
         pool = ProcessPoolExecutor(
             max_workers=min(self.workers, len(items)),
             mp_context=get_context("spawn"),
-            initializer=_exit_with_parent,
+            initializer=_die_with,
             initargs=(os.getpid(),),
         )
         try:

@@ -21,6 +21,23 @@ class ServiceDiedError(RuntimeError):
     """A child process exited while it was needed."""
 
 
+def spawned_workers(parents: set[int]) -> list[int]:
+    """Pids of the spawned multiprocessing workers (children running `spawn_main`) of the
+    processes `parents`, read from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
+            if ppid in parents and b"spawn_main" in (entry / "cmdline").read_bytes():
+                found.append(int(entry.name))
+        except (OSError, ValueError):
+            continue
+    return found
+
+
 def free_port() -> int:
     """A TCP port of 127.0.0.1 that was free a moment ago."""
     with socket.socket() as sock:

@@ -17,6 +17,7 @@ from clients.eval_check import first_difference
 from clients.eval_plan import RECORDS_FILE, EvalCfg
 from clients.eval_pool import DaskEngine, LocalEngine
 from clients.evaluation import run_evaluation
+from clients.processes import spawned_workers
 
 TINY = {"tasks": ("box",), "methods": ("trajopt", "pblind"), "variations": (0,), "runs": 1}
 TINY |= {"budget": 3, "progress": False}
@@ -55,37 +56,18 @@ def test_dask_needs_a_scheduler_and_only_dask_takes_one(capsys) -> None:
     assert "for --engine dask" in capsys.readouterr().err
 
 
-def _children(pid: int) -> list[int]:
-    """Pids of the live processes whose parent is pid that run a spawned multiprocessing worker
-    (read from /proc)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-            cmdline = (entry / "cmdline").read_bytes()
-        except OSError:
-            continue
-        # the fields after the command's name in parentheses: state, ppid, ...
-        state, ppid = stat.rsplit(")", 1)[1].split()[:2]
-        if int(ppid) == pid and state != "Z" and b"spawn_main" in cmdline:
-            found.append(int(entry.name))
-    return found
-
-
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_local_workers_end_when_the_evaluation_is_killed(tmp_path: Path) -> None:
     """SIGKILL of `blind eval` (or a SIGTERM, which ends it as abruptly) leaves no worker
-    running its jobs on: each one notices that its parent is gone and exits."""
+    running its jobs on: the kernel ends each one with its parent."""
     argv = [sys.executable, "-m", "clients.cli", "eval", "--tasks", "stove", "--methods"]
     argv += ["trajopt", "--variations", "0-3", "--runs", "1", "--workers", "2", "--no-progress"]
     child = subprocess.Popen([*argv, "--out", str(tmp_path / "eval")], stderr=subprocess.DEVNULL)
     workers: list[int] = []
     try:
         deadline = time.monotonic() + 60.0
-        while len(workers := _children(child.pid)) < 2:
+        while len(workers := spawned_workers({child.pid})) < 2:
             assert time.monotonic() < deadline and child.poll() is None, "no workers started"
             time.sleep(0.1)
         child.kill()
@@ -105,6 +87,7 @@ def test_local_workers_end_when_the_evaluation_is_killed(tmp_path: Path) -> None
 
 
 def _zombie(pid: int) -> bool:
+    """Whether pid has exited and waits to be reaped."""
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
     except OSError:
