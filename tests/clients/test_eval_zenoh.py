@@ -76,16 +76,21 @@ def test_ctrl_c_stops_every_service(
     tmp_path: Path, running_with: Callable[[str], list[int]]
 ) -> None:
     """Ctrl-C while the first episode runs: every service stops and no record is written.
-    The episode is BLIND on the Stove, whose G_exp alone takes seconds after the world is up,
-    so the signal cannot come after the episode ended (a Box episode can end within a second
-    of its world, before a loaded machine lets this test send it)."""
+    The child gets SIGINT's default action, as a terminal's foreground job does: a test run
+    started in the background (`make test &`) inherits SIGINT ignored, and so would the child,
+    which would then rightly finish its evaluation."""
     out = tmp_path / "eval"
-    argv = [sys.executable, "-m", "clients.cli", "eval", "--via", "zenoh", "--tasks", "stove"]
+    argv = [sys.executable, "-m", "clients.cli", "eval", "--via", "zenoh", "--tasks", "box"]
     argv += ["--methods", "blind", "--variations", "1", "--runs", "1", "--out", str(out)]
-    child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    child = subprocess.Popen(
+        argv,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         deadline = time.monotonic() + 90.0
-        log = out / "logs" / "stove-v0.log"
+        log = out / "logs" / "box-v0.log"
         while not (log.exists() and "ready" in log.read_text()):
             assert time.monotonic() < deadline and child.poll() is None, "the world never came up"
             time.sleep(0.2)
