@@ -28,7 +28,7 @@ class SamplingCfg:
     #: narrows the dishwasher's passages for the sampler
     clearance: float = 0.0
     self_clearance: float = 0.0
-    #: seed of OMPL's samples for `TrajOpt.solve(init="sampled")` (restarts pass their own)
+    #: seed of OMPL's samples for `TrajOpt.solve(init="sampled")`
     seed: int = 1
 
     def __post_init__(self) -> None:

@@ -108,17 +108,14 @@ class TrajOpt:
         distance by more than `cfg.auto_depth`, else sampled); default `cfg.init`."""
         return self._optimise(start, goal, init, ())
 
-    def sampled_trajectory(
-        self, start: np.ndarray, goal: np.ndarray, seed: int | None = None
-    ) -> np.ndarray | None:
+    def sampled_trajectory(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
         """A collision-free initial trajectory (T+1, dof): RRT-Connect's simplified path on this
-        planner's map (`blind_engine.trajopt.sampled`), laid onto the waypoints within the step
-        bound; None if none was found in time. For restarts and for problems that want one;
-        `seed` (>= 1) picks OMPL's samples (default `cfg.sampling.seed`)."""
+        planner's map (`blind_engine.trajopt.sampled`) from OMPL seed `cfg.sampling.seed`, laid
+        onto the waypoints within the step bound; None if none was found in time."""
         c = self.cfg
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
         self.constraints.prepare(start, goal)
-        path = sampled_path(self.constraints, start, goal, c.sampling, seed or c.sampling.seed)
+        path = sampled_path(self.constraints, start, goal, c.sampling, c.sampling.seed)
         if path is None:
             return None
         return within_step_bound(along_path(path, c.n_steps), c.max_step)
