@@ -19,6 +19,7 @@ import numpy as np
 
 from blind_engine.methods.problem import TaskSettings
 from blind_engine.robot.frames import FrameKinematics
+from blind_engine.robot.ik import roll_twins
 from sim_scenes.scene_spec import (
     Hazard,
     Hinge,
@@ -32,9 +33,10 @@ from sim_scenes.scene_spec import (
 
 #: folder of the task descriptions, one TOML file per task
 TASKS_DIR = Path(__file__).parent / "tasks"
-#: IK solutions sought per task pose; the one nearest (joint space) to the tuck pose (start) or
-#: to the start (goal) is kept, so start and goal are alike rather than arbitrary
-IK_CANDIDATES = 4
+#: IK solutions sought per task pose, each from its own seeds; of them and their roll twins the
+#: one nearest (joint space) to the tuck pose (start) or to the start (goal) is kept, so start and
+#: goal are alike rather than arbitrary
+IK_CANDIDATES = 16
 #: number of variations per task used by the tests and the evaluation (0 is nominal)
 N_VARIATIONS = 20
 
@@ -178,8 +180,9 @@ def vary(spec: TaskSpec, variation: int) -> tuple[tuple[Solid, ...], tuple[Hazar
 def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
     """The concrete scene of one variation, with start and goal solved by collision-free IK.
 
-    Of `IK_CANDIDATES` solutions (each seeded first from the reference, then randomly), the start
-    is the one nearest the tuck pose and the goal the one nearest the start.
+    Of `IK_CANDIDATES` solutions (the first seeded from the reference, the others randomly) and
+    their roll twins, the start is the one nearest the tuck pose and the goal the one nearest the
+    start.
     """
     from sim_scenes.ground_truth import GroundTruth
     from sim_scenes.ik import solve_ik
@@ -198,11 +201,17 @@ def scene_from_spec(spec: TaskSpec, variation: int = 0) -> Scene:
                 target,
                 truth.is_free,
                 np.random.default_rng((spec.seed, variation, len(configs), k)),
-                initial=(reference,),
+                initial=(reference,) if k == 0 else (),
             )
             for k in range(IK_CANDIDATES)
         ]
-        found = [r.q for r in results if r.success]
+        found = [
+            twin
+            for r in results
+            if r.success
+            for twin in roll_twins(robot, r.q)
+            if truth.is_free(twin)
+        ]
         if not found:
             raise SceneError(
                 f"task {spec.name!r} variation {variation}: no collision-free IK for the {label} "

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from blind_engine.robot.frames import FrameKinematics
+from blind_engine.robot.spec import RobotSpec
 
 #: optional secondary task of the IK: at q (dof,), a joint velocity for the null space of the
 #: pose task (or None) and whether q is admissible as an answer (e.g. keeps clear of obstacles)
@@ -111,3 +112,33 @@ def solve_ik(
     if best is None:
         return IkResult(q, False, "no admissible configuration", pos_err, rot_err)
     return best
+
+
+def roll_twins(robot: RobotSpec, q: np.ndarray) -> list[np.ndarray]:
+    """The configurations with q's end-effector pose that a roll-pitch-roll wrist or elbow gives
+    for free: for a pitch joint about y between two continuous rolls about x, set along x, the
+    pitch negated and both rolls turned by pi (R_x(a) R_y(b) R_x(c) = R_x(a+pi) R_y(-b) R_x(c+pi)).
+
+    Local IK from one seed stays on one side of such a pitch; a twin on the other side can be
+    far nearer in joint space to another configuration (the start of a motion). Only twins within
+    the joint limits are returned, q itself first.
+    """
+    joints = list(robot.model.joints)[1:]
+    placements = robot.model.jointPlacements
+    flips = [
+        i
+        for i in range(1, len(joints) - 1)
+        if joints[i].shortname() == "JointModelRY"
+        and joints[i - 1].shortname() == joints[i + 1].shortname() == "JointModelRUBX"
+        and all(np.allclose(placements[joints[k].id].translation[1:], 0.0) for k in (i, i + 1))
+        and all(np.allclose(placements[joints[k].id].rotation, np.eye(3)) for k in (i, i + 1))
+    ]
+    twins = [np.asarray(q, dtype=float).copy()]
+    for i in flips:
+        for twin in list(twins):
+            flipped = twin.copy()
+            flipped[i] = -flipped[i]
+            for roll in (i - 1, i + 1):
+                flipped[roll] = (flipped[roll] + 2 * np.pi) % (2 * np.pi) - np.pi
+            twins.append(flipped)
+    return [t for t in twins if np.all(t >= robot.lower) and np.all(t <= robot.upper)]

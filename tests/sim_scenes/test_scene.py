@@ -11,6 +11,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from blind_engine.robot.frames import FrameKinematics
+from blind_engine.robot.ik import roll_twins
+from clients.eval_worlds import prepare_world
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.scene import (
     N_VARIATIONS,
@@ -161,14 +163,30 @@ def test_bad_descriptions_are_refused_with_the_culprit() -> None:
 
 
 @pytest.mark.slow
-def test_stove_hot_zone_lies_across_the_straight_motion_from_rack_to_sink_in_some_worlds() -> None:
+def test_stove_hot_zone_lies_across_plain_trajopts_motion_from_rack_to_sink_in_some_worlds() -> (
+    None
+):
+    """The hazard is what the Stove is about: TrajOpt on the map, which cannot see it, plans
+    through it in some worlds (8 of 20 when measured: 0, 1, 3, 4, 5, 6, 8, 10)."""
     crossing = []
-    for variation in range(N_VARIATIONS):
-        scene = make_scene("stove", variation)
+    for variation in range(11):
+        world = prepare_world("stove", variation)
+        scene = world.scene
         hot = GroundTruth.of_world((), scene.hazards, scene.head)
         assert hot.check(scene.start_q) == [] and hot.check(scene.goal_q) == []
-        line = [scene.start_q + s * (scene.goal_q - scene.start_q) for s in np.linspace(0, 1, 101)]
-        if any(c.kind == "hazard" for q in line for c in hot.check(q)):
+        result = world.planning.planner.solve(scene.start_q, scene.goal_q)
+        if any(c.kind == "hazard" for q in result.trajectory for c in hot.check(q)):
             crossing.append(variation)
-    # 5 of 20 when measured: the zone is at the far edge of the arm's swing (0, 1, 4, 11, 13)
-    assert 0 in crossing and len(crossing) >= N_VARIATIONS // 5
+    assert 0 in crossing and len(crossing) >= 4
+
+
+@pytest.mark.parametrize("task", ["box", "stove"])
+def test_no_roll_twin_of_the_goal_is_nearer_the_start(task: str) -> None:
+    """Box v14's goal once bent the elbow the other way from its start, at L1 10.7 rad where its
+    twin is 4.7: every joint-space motion between them straightened the arm into the lid."""
+    for variation in (0, 14, 18, 19):
+        scene = make_scene(task, variation)
+        truth = GroundTruth(scene)
+        distance = np.abs(scene.goal_q - scene.start_q).sum()
+        for twin in roll_twins(truth.robot, scene.goal_q):
+            assert np.abs(twin - scene.start_q).sum() >= distance

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from blind_engine.robot.frames import FrameKinematics
-from blind_engine.robot.ik import IkCfg, rotation_error, solve_ik
+from blind_engine.robot.ik import IkCfg, roll_twins, rotation_error, solve_ik
 from sim_scenes.robot import TUCK, planning_spec
 
 
@@ -71,3 +71,22 @@ def test_an_inadmissible_answer_is_never_a_success(frames: FrameKinematics) -> N
         frames, target[:3, 3], None, TUCK, IkCfg(iterations=40), secondary=lambda q: (None, False)
     )
     assert not result.success and result.status == "no admissible configuration"
+
+
+def test_roll_twins_put_the_gripper_at_the_same_pose_across_the_elbow_and_wrist(
+    frames: FrameKinematics,
+) -> None:
+    robot = frames.robot
+    elbow, wrist = (
+        robot.joint_names.index("elbow_flex_joint"),
+        robot.joint_names.index("wrist_flex_joint"),
+    )
+    for seed in range(20):
+        _, q = _reachable(frames, seed)
+        twins = roll_twins(robot, q)
+        assert len(twins) == 4 and np.array_equal(twins[0], q)
+        signs = {(np.sign(t[elbow]), np.sign(t[wrist])) for t in twins}
+        assert len(signs) == 4  # each pitch on both sides
+        for twin in twins:
+            assert np.all(twin >= robot.lower) and np.all(twin <= robot.upper)
+            np.testing.assert_allclose(frames.pose(twin), frames.pose(q), atol=1e-9)
