@@ -203,14 +203,18 @@ class SafetyPosterior:
         return base[None] + self.samples @ features[:, self.blamed].toarray().T
 
 
-def calibrate_occupancy(totals: sp.csr_matrix, cfg: SafetyCfg) -> float:
+def calibrate_occupancy(
+    totals: sp.csr_matrix, cfg: SafetyCfg, known_free: np.ndarray | None = None
+) -> float:
     """The prior occupancy pi under which the most probable of some candidate motions (rows of
-    summed activations) is good with probability cfg.prior_success; bisection on the log-odds."""
+    summed activations) is good with probability cfg.prior_success, given the good-label
+    activations (K,) already known (`SafetyPosterior.good`); bisection on the log-odds."""
     x = totals.tocoo()
     drop = np.expm1(-cfg.hit * x.data)
+    shift = 0.0 if known_free is None else -cfg.hit * np.asarray(known_free)[x.col]
 
     def best(log_odds: float) -> float:
-        terms = np.log1p(expit(log_odds) * drop)
+        terms = np.log1p(expit(log_odds + shift) * drop)
         return float(np.bincount(x.row, weights=terms, minlength=totals.shape[0]).max())
 
     lo, hi = -40.0, 10.0

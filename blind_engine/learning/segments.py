@@ -32,8 +32,13 @@ class SegmentLearner:
             raise ValueError("the segment likelihood needs a task model with cell activations")
         self.model, self.body, self.cfg, self.penalty = model, cells, cfg, bad_edge_penalty
         self._bad = np.zeros(model.n_edges)
-        occupied = calibrate_occupancy(own_paths(model), cfg)
+        # the arm holds its start and goal configurations, so no hidden obstacle is where they
+        # put it: two good labels of motions that stay still, before any critique
+        rest = cells.along(model.configs[[model.start, model.goal]][:, None, :])
+        known_free = np.asarray(rest.sum(axis=0)).ravel()
+        occupied = calibrate_occupancy(own_paths(model), cfg, known_free)
         self.posterior = SafetyPosterior(cells.n_features, occupied, cfg)
+        self.posterior.add(rest, np.ones(2, dtype=bool))
 
     def reward(self, rng: np.random.Generator) -> np.ndarray:
         """Edge rewards (E,): the posterior's mean log P(good) plus the fixed costs."""

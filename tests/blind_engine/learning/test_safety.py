@@ -8,6 +8,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from scipy.special import expit
 
 from blind_engine.learning.safety import (
     SafetyCfg,
@@ -77,7 +78,9 @@ def test_batched_best_paths_are_the_dp_optimum_of_each_reward() -> None:
 
 
 def critique_first_path(learner: SegmentLearner, model) -> tuple[tuple[int, ...], np.ndarray]:
-    """Label the middle segments of the first path bad, as a hidden obstacle there would."""
+    """Label the first path's fourth segment bad, as a hidden obstacle there would. (After it
+    the best next path leads the second by about 0.1 in log-probability; a critique that
+    leaves two paths within the sampler's noise, about 0.01, may split the seeds.)"""
     path = ranked_paths(model, learner)[0].path
     configs = model.configs[list(path)]
     steps = 4
@@ -87,7 +90,7 @@ def critique_first_path(learner: SegmentLearner, model) -> tuple[tuple[int, ...]
     )
     segments = tuple((k * steps, (k + 1) * steps) for k in range(len(path) - 1))
     good = np.ones(len(path) - 1, dtype=bool)
-    good[3:5] = False
+    good[3] = False
     return path, (trajectory, segments, good)
 
 
@@ -111,3 +114,17 @@ def test_own_paths_follow_each_trajectory_from_start_to_goal() -> None:
     path = ranked_paths(model, learner)[0].path
     assert totals.max() > 1.0, "a trajectory's segments add up their activations"
     assert len(path) == 8
+
+
+def test_start_and_goal_configurations_are_known_free_before_any_critique() -> None:
+    """The arm holds its start and goal, so their cells are exonerated as if by two good labels
+    of motions that stay still; the prior rate still makes the best own path as likely good as
+    asked."""
+    learner, model = toy_learner(0)
+    rest = learner.body.along(model.configs[[model.start, model.goal]][:, None, :])
+    prior = expit(learner.posterior.prior_logit)
+    bare = SafetyPosterior(learner.body.n_features, prior, SafetyCfg())
+    assert np.all(learner.posterior.log_safe(rest) > bare.log_safe(rest))
+    assert np.exp(learner.posterior.log_safe(own_paths(model)).max()) == pytest.approx(
+        SafetyCfg().prior_success, rel=1e-3
+    )

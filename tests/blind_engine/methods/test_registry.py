@@ -50,7 +50,7 @@ def hot_plate_scene() -> Scene:
     """Box task's start and goal over a sensed table, an invisible hot zone on the direct way."""
     box = make_scene("box", 0)
     table = Solid("table", "box", (0.6, 0.8, 0.05), pose_matrix((0.85, 0.0, 0.5)))
-    hot = Hazard("hot", (0.25, 0.25, 0.25), pose_matrix((0.6, -0.3, 0.95)))
+    hot = Hazard("hot", (0.18, 0.18, 0.18), pose_matrix((0.55, -0.1, 0.92)))
     return custom_scene((table,), box.start_q, box.goal_q, hazards=(hot,), head=box.head)
 
 
