@@ -154,7 +154,7 @@ def run_variation(task: str, variation: int, seed: int) -> dict[str, dict[str, A
     # sampled initialisation uses
     t0, wall = time.process_time(), time.perf_counter()
     seen.constraints.prepare(start, goal)
-    path = sampled_path(seen.constraints, start, goal, seen.cfg.sampling, seen.cfg.sampling.seed)
+    path = sampled_path(seen.constraints, start, goal, seen.cfg.sampling)
     cpu, wall = 1e3 * (time.process_time() - t0), 1e3 * (time.perf_counter() - wall)
     out["ompl_rrtconnect"] = _path_record(path, path is not None and safe(path), cpu, wall)
     return out

@@ -80,17 +80,16 @@ def sampled_path(
     start: np.ndarray,
     goal: np.ndarray,
     cfg: SamplingCfg,
-    seed: int,
 ) -> np.ndarray | None:
-    """RRT-Connect and path simplification (OMPL) from start to goal under constraints prepared
-    for them (`TrajectoryConstraints.prepare`): the path's vertices (n, dof), or None if none
-    was found within the time limit."""
+    """RRT-Connect and path simplification (OMPL, samples of seed cfg.seed) from start to goal
+    under constraints prepared for them (`TrajectoryConstraints.prepare`): the path's vertices
+    (n, dof), or None if none was found within the time limit."""
     robot = constraints.robot
     space = joint_space(robot)
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)  # reseeding after the first planner logs an error by design
     try:
-        ou.RNG.setSeed(int(seed))
+        ou.RNG.setSeed(int(cfg.seed))
         setup = og.SimpleSetup(space)
         info = setup.getSpaceInformation()
         checker = _Checker(constraints, cfg)

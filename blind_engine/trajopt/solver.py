@@ -115,7 +115,7 @@ class TrajOpt:
         c = self.cfg
         start, goal = self._check_endpoint(start, "start"), self._check_endpoint(goal, "goal")
         self.constraints.prepare(start, goal)
-        path = sampled_path(self.constraints, start, goal, c.sampling, c.sampling.seed)
+        path = sampled_path(self.constraints, start, goal, c.sampling)
         if path is None:
             return None
         return within_step_bound(along_path(path, c.n_steps), c.max_step)

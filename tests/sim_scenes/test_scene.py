@@ -167,7 +167,8 @@ def test_stove_hot_zone_lies_across_plain_trajopts_motion_from_rack_to_sink_in_s
     None
 ):
     """The hazard is what the Stove is about: TrajOpt on the map, which cannot see it, plans
-    through it in some worlds (8 of 20 when measured: 0, 1, 3, 4, 5, 6, 8, 10)."""
+    through it in some worlds (8 of 20 when measured, all among the 11 planned here: 0, 1, 3,
+    4, 5, 6, 8, 10)."""
     crossing = []
     for variation in range(11):
         world = prepare_world("stove", variation)
@@ -175,7 +176,9 @@ def test_stove_hot_zone_lies_across_plain_trajopts_motion_from_rack_to_sink_in_s
         hot = GroundTruth.of_world((), scene.hazards, scene.head)
         assert hot.check(scene.start_q) == [] and hot.check(scene.goal_q) == []
         result = world.planning.planner.solve(scene.start_q, scene.goal_q)
-        if any(c.kind == "hazard" for q in result.trajectory for c in hot.check(q)):
+        if result.success and any(
+            c.kind == "hazard" for q in result.trajectory for c in hot.check(q)
+        ):
             crossing.append(variation)
     assert 0 in crossing and len(crossing) >= 4
 

@@ -3,6 +3,7 @@ the exact distances, the path laid onto waypoints, and TrajOpt started from it."
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -94,10 +95,11 @@ def test_edge_check_decides_as_the_check_of_its_states(
 def test_path_is_clear_reproducible_and_laid_onto_its_edges(planner: TrajOpt) -> None:
     cfg, constraints = planner.cfg, planner.constraints
     constraints.prepare(walls.START, walls.GOAL)
-    path = sampled_path(constraints, walls.START, walls.GOAL, cfg.sampling, seed=3)
+    sampling = dataclasses.replace(cfg.sampling, seed=3)
+    path = sampled_path(constraints, walls.START, walls.GOAL, sampling)
     assert path is not None
     np.testing.assert_array_equal(path[[0, -1]], [walls.START, walls.GOAL])
-    again = sampled_path(constraints, walls.START, walls.GOAL, cfg.sampling, seed=3)
+    again = sampled_path(constraints, walls.START, walls.GOAL, sampling)
     np.testing.assert_array_equal(path, again)
     trajectory = along_path(path, cfg.n_steps)
     assert trajectory.shape == (cfg.n_steps + 1, planner.robot.dof)
