@@ -45,10 +45,19 @@ class SafetyCfg:
     burn_in: int = 4
     #: a cell is blamed when a bad segment activates it at least this much
     blame_floor: float = 0.1
+    #: hidden obstacles lie near what the camera saw (a glass pane on a visible floor, a hot
+    #: zone over a visible cooktop): a cell's prior log-odds of being occupied fall by its
+    #: distance to the observed map's nearest occupied voxel over this many metres, so by one
+    #: per cell of 0.1 m (0: the same prior everywhere). Over development Box and Stove v0-19 x
+    #: 5, 0, 0.05, 0.1, 0.2 and 0.4 gave the Box 2.02, 1.61, 1.53, 1.54, 1.89 critiques and the
+    #: Stove 1.56, 1.60, 1.45, 1.53 (0.4 not run)
+    near_seen: float = 0.1
 
     def __post_init__(self) -> None:
         if not (0 < self.prior_success < 1 and self.hit > 0 and 0 < self.blame_floor <= 1):
             raise ValueError(f"need 0 < prior_success < 1, hit > 0, 0 < blame_floor <= 1: {self}")
+        if not self.near_seen >= 0:
+            raise ValueError(f"need near_seen >= 0, got {self.near_seen}")
         if not (self.chains >= 1 and self.sweeps >= 1 and self.burn_in >= 0):
             raise ValueError(f"need chains, sweeps >= 1 and burn_in >= 0, got {self}")
 
@@ -73,10 +82,11 @@ def _bad_loglik(eta: np.ndarray) -> np.ndarray:
 class SafetyPosterior:
     """The posterior over cell occupancy given labelled segments (activations and labels)."""
 
-    def __init__(self, n_cells: int, occupied: float, cfg: SafetyCfg) -> None:
-        """n_cells cells, each occupied a priori with probability `occupied`."""
+    def __init__(self, n_cells: int, occupied: float | np.ndarray, cfg: SafetyCfg) -> None:
+        """n_cells cells, each occupied a priori with probability `occupied` (one for all, or
+        one per cell)."""
         self.cfg, self.n = cfg, n_cells
-        self.prior_logit = float(logit(occupied))
+        self.prior_logit = logit(np.broadcast_to(np.asarray(occupied, dtype=float), (n_cells,)))
         self.good = np.zeros(n_cells)
         self.bad_rows: list[sp.csr_matrix] = []
         self.bad = sp.csr_matrix((0, n_cells))
@@ -204,14 +214,21 @@ class SafetyPosterior:
 
 
 def calibrate_occupancy(
-    totals: sp.csr_matrix, cfg: SafetyCfg, known_free: np.ndarray | None = None
-) -> float:
-    """The prior occupancy pi under which the most probable of some candidate motions (rows of
-    summed activations) is good with probability cfg.prior_success, given the good-label
-    activations (K,) already known (`SafetyPosterior.good`); bisection on the log-odds."""
+    totals: sp.csr_matrix,
+    cfg: SafetyCfg,
+    known_free: np.ndarray | None = None,
+    relative: np.ndarray | None = None,
+) -> np.ndarray:
+    """The prior occupancy of each cell (K,) under which the most probable of some candidate
+    motions (rows of summed activations) is good with probability cfg.prior_success, given the
+    good-label activations (K,) already known (`SafetyPosterior.good`) and each cell's log-odds
+    relative to the others (K,; None: all alike); bisection on the common log-odds."""
     x = totals.tocoo()
     drop = np.expm1(-cfg.hit * x.data)
-    shift = 0.0 if known_free is None else -cfg.hit * np.asarray(known_free)[x.col]
+    offset = np.zeros(totals.shape[1]) if relative is None else np.asarray(relative, dtype=float)
+    shift = offset[x.col]
+    if known_free is not None:
+        shift = shift - cfg.hit * np.asarray(known_free)[x.col]
 
     def best(log_odds: float) -> float:
         terms = np.log1p(expit(log_odds + shift) * drop)
@@ -221,4 +238,4 @@ def calibrate_occupancy(
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if best(mid) < np.log(cfg.prior_success) else (mid, hi)
-    return float(expit(0.5 * (lo + hi)))
+    return expit(0.5 * (lo + hi) + offset)

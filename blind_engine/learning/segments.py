@@ -26,8 +26,15 @@ class SegmentLearner:
     """
 
     def __init__(
-        self, model: TaskModel, cells: BodyCells, cfg: SafetyCfg, bad_edge_penalty: float
+        self,
+        model: TaskModel,
+        cells: BodyCells,
+        cfg: SafetyCfg,
+        bad_edge_penalty: float,
+        seen_distance: np.ndarray | None = None,
     ) -> None:
+        """seen_distance: each cell centre's distance (K,) to the nearest occupied voxel of the
+        observed map, metres, for cfg.near_seen (None: the same prior in every cell)."""
         if model.cells is None:
             raise ValueError("the segment likelihood needs a task model with cell activations")
         self.model, self.body, self.cfg, self.penalty = model, cells, cfg, bad_edge_penalty
@@ -36,7 +43,10 @@ class SegmentLearner:
         # put it: two good labels of motions that stay still, before any critique
         rest = cells.along(model.configs[[model.start, model.goal]][:, None, :])
         known_free = np.asarray(rest.sum(axis=0)).ravel()
-        occupied = calibrate_occupancy(own_paths(model), cfg, known_free)
+        relative = None
+        if cfg.near_seen > 0 and seen_distance is not None:
+            relative = -np.maximum(np.asarray(seen_distance, dtype=float), 0.0) / cfg.near_seen
+        occupied = calibrate_occupancy(own_paths(model), cfg, known_free, relative)
         self.posterior = SafetyPosterior(cells.n_features, occupied, cfg)
         self.posterior.add(rest, np.ones(2, dtype=bool))
 

@@ -135,7 +135,8 @@ class LoopMethod:
         grower = None
         if self.learner == "birl" and c.likelihood == "segment" and graph is not None:
             cells = graph_cells(world, graph, c)
-            learner = SegmentLearner(model, cells, c.safety, c.bad_edge_penalty)
+            seen = world.field.distance(cells.centres())
+            learner = SegmentLearner(model, cells, c.safety, c.bad_edge_penalty, seen)
             if c.max_growths > 0 and self.motion == "guided":
                 unknown = problem.task.unknown_space_feature
                 features = make_features(

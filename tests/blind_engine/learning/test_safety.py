@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from scipy.special import expit
+from scipy.special import expit, logit
 
 from blind_engine.learning.safety import (
     SafetyCfg,
@@ -61,6 +61,24 @@ def test_the_prior_rate_makes_the_best_candidate_as_likely_good_as_asked() -> No
     cfg = SafetyCfg(prior_success=0.4)
     post = SafetyPosterior(CELLS.n_features, calibrate_occupancy(totals, cfg), cfg)
     assert np.exp(post.log_safe(totals).max()) == pytest.approx(0.4, rel=1e-3)
+
+
+def test_cells_near_what_the_camera_saw_are_a_priori_likelier_occupied() -> None:
+    """With near_seen, prior log-odds fall with the distance to the nearest observed obstacle,
+    and the best candidate is still as likely good as asked; a motion along the seen surface is
+    less likely good than one as long a way from it."""
+    totals = sp.vstack([across(0.2), across(0.5, 0.9)]).tocsr()
+    seen = np.abs(CELLS.centres()[:, 2] - 0.5)  # a surface observed at z 0.5
+    cfg = SafetyCfg(prior_success=0.4, near_seen=0.2)
+    occupied = calibrate_occupancy(totals, cfg, relative=-seen / cfg.near_seen)
+    # the odds fall by e every near_seen metres from the surface
+    np.testing.assert_allclose(logit(occupied) - logit(occupied).max(), -seen / 0.2, atol=1e-9)
+    post = SafetyPosterior(CELLS.n_features, occupied, cfg)
+    log_safe = post.log_safe(totals)
+    assert np.exp(log_safe.max()) == pytest.approx(0.4, rel=1e-3)
+    assert log_safe[0] < log_safe[1], "the motion along the surface is the riskier"
+    uniform = calibrate_occupancy(totals, SafetyCfg(prior_success=0.4))
+    assert np.ptp(uniform) == 0, "without near_seen every cell has the same prior"
 
 
 def toy_learner(seed: int, chains: int = 16) -> tuple[SegmentLearner, object]:

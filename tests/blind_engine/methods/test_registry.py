@@ -8,6 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
+from blind_engine.learning.safety import SafetyCfg
 from blind_engine.loop.config import BlindCfg
 from blind_engine.loop.critique import Accept, Candidate, Critique
 from blind_engine.map.occupancy import OccupancyGrid
@@ -182,15 +183,20 @@ def test_blind_grows_its_graph_rather_than_show_a_rejected_path_again(hot_plate)
 
 @pytest.mark.slow
 def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate) -> None:
+    """With the same prior in every cell, BLIND's first candidate follows TrajOpt's line into
+    the hot zone; it learns from the critique and is accepted within a few more."""
     scene, world, problem = hot_plate
     plain = make_method("trajopt").run(world, problem, TruthCritic(scene), np.random.default_rng(0))
     assert not plain.success and plain.teaching_effort is None
-    # four seeded runs on one graph: each is accepted, typically within a few critiques (2, 2, 2
-    # and 6 when measured; one run alone is at the mercy of its seed)
+    uniform = MethodCfg(blind=BlindCfg(safety=SafetyCfg(near_seen=0.0)))
+    # four seeded runs on one graph: each is accepted, typically within a few critiques (2 in
+    # each when measured; one run alone is at the mercy of its seed)
     efforts = []
     for seed in range(4):
         critic = TruthCritic(scene)
-        result = make_method("blind").run(world, problem, critic, np.random.default_rng(seed))
+        result = make_method("blind", uniform).run(
+            world, problem, critic, np.random.default_rng(seed)
+        )
         assert result.success, result.status
         assert result.teaching_effort == critic.reviews
         assert not any(GroundTruth(scene).check_trajectory(result.trajectory))
@@ -199,6 +205,27 @@ def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate) -> None:
         assert first.labels is not None and not all(first.labels) and first.learning_time < 1.0
         assert all(r.log_safe is not None for r in result.records), "not the segment likelihood"
     assert np.median(efforts) <= 3 and max(efforts) < 20 // 2, efforts
+
+
+@pytest.mark.slow
+def test_blinds_prior_keeps_its_first_candidate_away_from_what_the_camera_saw(hot_plate) -> None:
+    """By default hidden obstacles are likelier near observed ones (SafetyCfg.near_seen): the
+    first candidate, before any critique, keeps farther from the sensed table than the uniform
+    prior's, and so above the hot zone that lies 0.3-0.5 m over the table."""
+    scene, world, problem = hot_plate
+    truth, first = GroundTruth(scene), {}
+    for near_seen in (0.0, SafetyCfg().near_seen):
+        cfg = MethodCfg(blind=BlindCfg(safety=SafetyCfg(near_seen=near_seen)))
+        episode = make_method("blind", cfg).episode(world, problem, np.random.default_rng(0))
+        trajectory = episode.propose().trajectory
+        points = world.body_points(trajectory).reshape(-1, 3)
+        first[near_seen] = (any(truth.check_trajectory(trajectory)), world.field.distance(points))
+    (uniform_bad, uniform_d), (near_bad, near_d) = first[0.0], first[SafetyCfg().near_seen]
+    assert uniform_bad and not near_bad
+    assert np.median(near_d) > np.median(uniform_d) + 0.02, (
+        np.median(near_d),
+        np.median(uniform_d),
+    )
 
 
 def test_blind_paper_learns_with_the_papers_likelihood_on_the_same_loop(hot_plate) -> None:
