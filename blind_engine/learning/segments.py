@@ -151,14 +151,7 @@ class SegmentLearner:
 
 
 def own_paths(model: TaskModel) -> sp.csr_matrix:
-    """Summed cell activations (M, K) of each G_exp trajectory's own path: start, its
-    waypoints in time order, goal."""
-    ids = model.trajectory_ids
-    rows = []
-    for j in np.unique(ids[ids >= 0]):
-        nodes = np.flatnonzero(ids == j)
-        nodes = nodes[np.argsort(model.times[nodes])]
-        rows.append(
-            np.asarray(model.cells[model.edge_ids((model.start, *nodes, model.goal))].sum(0))
-        )
+    """Summed cell activations (M, K) of each G_exp trajectory's own path
+    (`TaskModel.trajectory_paths`)."""
+    rows = [np.asarray(model.cells[model.edge_ids(p)].sum(0)) for p in model.trajectory_paths()]
     return sp.csr_matrix(np.vstack(rows))

@@ -109,11 +109,16 @@ def _trim(row: np.ndarray, goal: int) -> tuple[int, ...]:
 
 def ranked_paths(model: TaskModel, learner: PosteriorLearner) -> list[RankedPath]:
     """GuidanceSearch on the posterior: the best path of each posterior sample and of their mean
-    reward, ranked by their probability that every segment is good (plus their fixed reward);
-    ties go to the shorter fixed cost, then to the smaller node indices."""
+    reward, and every G_exp trajectory's own path, ranked by their probability that every
+    segment is good (plus their fixed reward); ties go to the shorter fixed cost, then to the
+    smaller node indices.
+
+    The per-sample search sums each edge's log P(good), which counts the cells of a shared node
+    in both of its edges, so its optimum need not be the likeliest path; the trajectories
+    themselves are scored exactly as well (before any critique the search finds one path)."""
     rewards = learner.sample_rewards()
     candidates = best_paths(model, np.vstack([rewards, rewards.mean(axis=0)]))
-    unique = sorted(set(candidates))
+    unique = sorted(set(candidates) | set(model.trajectory_paths()))
     log_safe, fixed = learner.path_scores(unique)
     ranked = [
         RankedPath(p, float(s), float(f)) for p, s, f in zip(unique, log_safe, fixed, strict=True)

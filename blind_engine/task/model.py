@@ -116,6 +116,19 @@ class TaskModel:
         tell apart the short ones that stay on one planned trajectory win."""
         return -self.length_weight * self.edge_length - self.switch_cost * self.switches
 
+    def trajectory_paths(self) -> list[tuple[int, ...]]:
+        """Each G_exp trajectory's own path: start, its waypoints in time order, goal (none
+        without trajectory_ids)."""
+        ids = self.trajectory_ids
+        if ids is None or self.times is None:
+            return []
+        paths = []
+        for j in np.unique(ids[ids >= 0]):
+            nodes = np.flatnonzero(ids == j)
+            nodes = nodes[np.argsort(self.times[nodes], kind="stable")]
+            paths.append((self.start, *(int(v) for v in nodes), self.goal))
+        return paths
+
     def edge_ids(self, path: tuple[int, ...]) -> np.ndarray:
         """Indices of the edges along a node path."""
         nodes = np.asarray(path, dtype=np.int64)

@@ -134,6 +134,19 @@ def test_own_paths_follow_each_trajectory_from_start_to_goal() -> None:
     assert len(path) == 8
 
 
+def test_guidance_scores_every_trajectorys_own_path_exactly() -> None:
+    """The per-sample search sums edges' log P(good), so its optimum need not be the likeliest
+    path; every G_exp trajectory's own path is ranked too, and the top path is at least as
+    likely good (plus fixed reward) as each of them."""
+    learner, model = toy_learner(0)
+    own = model.trajectory_paths()
+    assert len(own) == 7 and all(len(p) == 8 and p[0] == model.start for p in own)
+    ranked = ranked_paths(model, learner)
+    assert set(own) <= {r.path for r in ranked}
+    log_safe, fixed = learner.path_scores(own)
+    assert ranked[0].score >= (log_safe + fixed).max() - 1e-12
+
+
 def test_start_and_goal_configurations_are_known_free_before_any_critique() -> None:
     """The arm holds its start and goal, so their cells are exonerated as if by two good labels
     of motions that stay still; the prior rate still makes the best own path as likely good as
