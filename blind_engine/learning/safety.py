@@ -1,9 +1,10 @@
 """BLIND's segment likelihood: a critique labels each segment safe or not, and a segment is safe
 unless the arm enters a cell holding a hidden obstacle (a noisy-OR over workspace cells).
 
-Each cell j is occupied (o_j = 1) or free, a priori independently with probability pi. The reward
-of a segment with cell activations phi (`blind_engine.task.cells`) is its log-probability of
-being good, R(s, a) = w . phi(s, a) with w_j = -hit o_j, so P(good) = exp(R) and a path's reward
+Each cell j is occupied (o_j = 1) or free, a priori independently with probability pi_j, which is
+higher near what the camera saw (`SafetyCfg.near_seen`). The reward of a segment with cell
+activations phi (`blind_engine.task.cells`) is its log-probability of being good,
+R(s, a) = w . phi(s, a) with w_j = -hit o_j, so P(good) = exp(R) and a path's reward
 is the log-probability that every segment is good (given w). Likelihood, per labelled segment:
     good: w . phi;   bad: log(1 - exp(w . phi)).
 Bad labels are never cancelled by good ones; the same motion, once bad, is bad again unless the
