@@ -27,9 +27,9 @@ def test_bench_blind_prints_the_table_and_its_json_last(capsys) -> None:
 
 @pytest.mark.slow
 def test_bench_posterior_replays_the_critiques_into_fresh_learners(capsys) -> None:
-    """Box v0's first candidate is critiqued under both likelihoods; each replay's agreement
-    is a share of the seeds (a multiple of 1/3)."""
-    argv = ["bench", "posterior", "--task", "box", "--variations", "1", "--seeds", "3"]
+    """In Box v0-3 some first candidate is critiqued under both likelihoods (BLIND's first in
+    v3); each replay's agreement is a share of the seeds (a multiple of 1/3)."""
+    argv = ["bench", "posterior", "--task", "box", "--variations", "4", "--seeds", "3"]
     assert main([*argv, "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["box"]
     assert set(figures) == {"blind", "blind_paper"}

@@ -126,12 +126,19 @@ def clickable_segment(msg: CandidateMsg, cfg: PageCfg) -> tuple[int, np.ndarray]
 
 
 def segments_drawn(path: Path, msg: CandidateMsg, cfg: PageCfg) -> list[bool]:
-    """Per segment whose middle is in the open view: whether the screenshot shows its colour
-    within a few pixels of where its path projects."""
+    """Per segment whose middle is in the open view and clear of the other segments' paths and
+    of the node labels (where another colour may lie on top): whether the screenshot shows its
+    colour within a few pixels of where its path projects."""
     image = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+    pixels = project(msg.ee_positions, cfg)
+    nodes = pixels[[a for a, _ in msg.segment_steps] + [msg.segment_steps[-1][1]]]
     found = []
     for k, (a, b) in enumerate(msg.segment_steps):
         x, y = project(msg.ee_positions[(a + b) // 2], cfg)[0].astype(int)
+        others = np.r_[pixels[:a], pixels[b + 1 :]]
+        crowded = np.r_[others, nodes]
+        if len(crowded) and np.min(np.linalg.norm(crowded - (x, y), axis=1)) < 16:
+            continue
         if 10 < x < WIDTH - PANEL - 10 and 10 < y < HEIGHT - 10:
             window = image[y - 8 : y + 9, x - 8 : x + 9]
             near = np.linalg.norm(window - np.array(rgb(segment_colour(k))), axis=2)
@@ -187,9 +194,11 @@ def test_a_person_critiques_a_box_session_in_the_browser(
     n = len(first.segment_steps)
     expect(page.get_by_role("button", name=re.compile(r"^Segment \d+: good$"))).to_have_count(n)
     expect(page.get_by_text("Candidate 1", exact=True)).to_be_visible()
+    # the arm drawn at the segment ends lies in front of the path where the arm swings high
+    page.get_by_role("checkbox", name="Arm at segment ends").uncheck()
     shot(page, tmp_path / "1-candidate.png")
     drawn = segments_drawn(tmp_path / "1-candidate.png", first, cfg)
-    assert len(drawn) >= 3 and np.mean(drawn) >= 0.5, f"segments seen in the view: {drawn}"
+    assert len(drawn) >= 2 and np.mean(drawn) >= 0.5, f"segments seen in the view: {drawn}"
 
     k, pixel = clickable_segment(first, cfg)
     page.mouse.click(float(pixel[0]), float(pixel[1]))
