@@ -134,10 +134,9 @@ def segments_drawn(path: Path, msg: CandidateMsg, cfg: PageCfg) -> list[bool]:
     nodes = pixels[[a for a, _ in msg.segment_steps] + [msg.segment_steps[-1][1]]]
     found = []
     for k, (a, b) in enumerate(msg.segment_steps):
-        x, y = project(msg.ee_positions[(a + b) // 2], cfg)[0].astype(int)
-        others = np.r_[pixels[:a], pixels[b + 1 :]]
-        crowded = np.r_[others, nodes]
-        if len(crowded) and np.min(np.linalg.norm(crowded - (x, y), axis=1)) < 16:
+        x, y = pixels[(a + b) // 2].astype(int)
+        crowded = np.r_[pixels[:a], pixels[b + 1 :], nodes]
+        if np.min(np.linalg.norm(crowded - (x, y), axis=1)) < 16:
             continue
         if 10 < x < WIDTH - PANEL - 10 and 10 < y < HEIGHT - 10:
             window = image[y - 8 : y + 9, x - 8 : x + 9]
@@ -198,7 +197,7 @@ def test_a_person_critiques_a_box_session_in_the_browser(
     page.get_by_role("checkbox", name="Arm at segment ends").uncheck()
     shot(page, tmp_path / "1-candidate.png")
     drawn = segments_drawn(tmp_path / "1-candidate.png", first, cfg)
-    assert len(drawn) >= 2 and np.mean(drawn) >= 0.5, f"segments seen in the view: {drawn}"
+    assert len(drawn) >= 3 and np.mean(drawn) >= 0.5, f"segments seen in the view: {drawn}"
 
     k, pixel = clickable_segment(first, cfg)
     page.mouse.click(float(pixel[0]), float(pixel[1]))
