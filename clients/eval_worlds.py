@@ -129,6 +129,7 @@ def build_experience_file(key: GraphKey, cfg: EvalCfg) -> dict[str, Any]:
         "world_time": world.prepare_time,
         "nodes": 0 if graph is None else len(graph.configs),
         "trajectories": 0 if graph is None else len(graph.trajectories),
+        "met_trajectories": 0 if graph is None else int(np.sum(graph.shortfalls == 0)),
         "safe_trajectories": 0 if graph is None else safe_trajectories(world, graph),
     }
 

@@ -7,8 +7,9 @@ import numpy as np
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
-from blind_engine.task.experience import ExperienceGraph, build_experience_graph
+from blind_engine.task.experience import Attempt, ExperienceGraph, build_experience_graph
 from blind_engine.trajopt.poses import PoseTarget
+from blind_engine.trajopt.result import TrajOptResult
 from blind_engine.trajopt.solver import random_initial_trajectory
 
 
@@ -19,6 +20,12 @@ def via_box(problem: Problem, margin: float, above: bool) -> tuple[np.ndarray, n
     lower, upper = ends.min(axis=0) - margin, ends.max(axis=0) + margin
     lower[2] = ends[:, 2].max() if above else ends[:, 2].min() - margin
     return lower, upper
+
+
+def attempt(result: TrajOptResult) -> Attempt:
+    """A solve as G_exp's builder weighs it: the trajectory and how far it misses the map's
+    constraints (pose targets left unmet do not count)."""
+    return Attempt(result.trajectory, 0.0 if result.success else result.max_violation)
 
 
 def plan_experience(
@@ -36,7 +43,8 @@ def plan_experience(
     pose above the goal (goal orientation, height drawn from pregrasp) at pregrasp_time, before
     the task's goal; unreachable targets stay unmet. Where obstacles make several local optima
     (the Stove's kitchen) the initialisation picks one, so each problem starts from TRAJOPT's
-    random via-point trajectory.
+    random via-point trajectory. Where fewer than M meet the map's constraints, the nearest
+    misses make up the rest (`ExperienceCfg.fill_shortfall`).
     """
     robot = world.robot
     goal_pose = problem.goal_pose
@@ -46,10 +54,9 @@ def plan_experience(
     n = cfg.trajopt.n_steps
     keep_clear = min(world.clearance(problem.start), cfg.trajopt.safe_distance)
 
-    def plan(j: int, g: np.random.Generator) -> np.ndarray | None:
+    def plan(j: int, g: np.random.Generator) -> Attempt:
         if j == 0:
-            result = world.planner.solve(problem.start, problem.goal)
-            return result.trajectory if result.success else None
+            return attempt(world.planner.solve(problem.start, problem.goal))
         start = np.clip(problem.start + g.normal(0.0, noise), robot.lower, robot.upper)
         if world.clearance(start) < keep_clear:
             start = problem.start  # the noise would push the arm into what the map holds
@@ -64,8 +71,7 @@ def plan_experience(
             ),
         ]
         init = random_initial_trajectory(start, problem.goal, n, robot.lower, robot.upper, g)
-        result = world.planner.solve(start, problem.goal, targets, init)
-        return result.trajectory if result.success else None
+        return attempt(world.planner.solve(start, problem.goal, targets, init))
 
     m = problem.task.experience_trajectories
     return build_experience_graph(plan, world.ee_poses, m, cfg.blind.experience, rng)

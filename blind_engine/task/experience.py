@@ -16,9 +16,21 @@ import scipy.sparse as sp
 from blind_engine.task.features import FeatureMap
 from blind_engine.task.model import TaskModel
 
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One solve of a G_exp problem: the trajectory and how far it is from meeting the map's
+    constraints."""
+
+    #: shape (T+1, 8)
+    trajectory: np.ndarray
+    #: the solver's worst constraint violation left (metres of clearance; 0: the constraints hold)
+    shortfall: float = 0.0
+
+
 #: solves problem j of G_exp (j = 0: the task's own; the planner makes up problems near it for
-#: j >= 1) with the generator given -> trajectory (T+1, 8), or None if it failed on the map
-TrajectoryPlanner = Callable[[int, np.random.Generator], np.ndarray | None]
+#: j >= 1) with the generator given -> the attempt
+TrajectoryPlanner = Callable[[int, np.random.Generator], Attempt]
 
 #: forward kinematics of the end effector: configs (n, 8) -> positions (n, 3), rotations (n, 3, 3)
 EePoses = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -35,6 +47,18 @@ class ExperienceCfg:
     waypoints: int = 8
     #: planning attempts allowed per trajectory before giving up on filling all M
     attempts_per_trajectory: int = 3
+    #: where fewer than M attempts meet the constraints, failed ones that miss them by at most
+    #: this (m) make up the rest, least shortfall first: d_s, so that they still keep out of what
+    #: the map holds. Held-out Stove worlds whose start and goal touch the map's voxels had no
+    #: G_exp, all 30 attempts 2-24 mm short (the critic judges a candidate, not the map)
+    fill_shortfall: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.waypoints < 1 or self.attempts_per_trajectory < 1 or self.fill_shortfall < 0:
+            raise ValueError(
+                f"need waypoints >= 1, attempts_per_trajectory >= 1 and fill_shortfall >= 0, got "
+                f"{self.waypoints}, {self.attempts_per_trajectory}, {self.fill_shortfall}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +82,9 @@ class ExperienceGraph:
     rotations: np.ndarray
     #: the planned trajectories the nodes come from, shape (M, T+1, 8)
     trajectories: np.ndarray
+    #: how far each trajectory is from meeting the observed map's constraints (m; 0: met),
+    #: shape (M,)
+    shortfalls: np.ndarray
 
     def __post_init__(self) -> None:
         N = len(self.configs)
@@ -66,6 +93,7 @@ class ExperienceGraph:
             "trajectory_ids": (N,),
             "positions": (N, 3),
             "rotations": (N, 3, 3),
+            "shortfalls": (len(self.trajectories),),
         }
         for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
@@ -85,15 +113,27 @@ class ExperienceGraph:
 
     @classmethod
     def from_npz_bytes(cls, data: bytes) -> ExperienceGraph:
-        """A graph from the bytes of `to_npz_bytes`."""
+        """A graph from the bytes of `to_npz_bytes` (an archive saved before graphs held
+        failed attempts has no shortfalls: all its trajectories met the constraints)."""
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            missing = [k for k in _FIELDS if k not in z.files]
-            if missing:
-                raise ValueError(f"npz archive lacks the arrays {missing}")
-            return cls(**{k: z[k] for k in _FIELDS})
+            arrays = {k: z[k] for k in _FIELDS if k in z.files}
+        if "trajectories" in arrays and "shortfalls" not in arrays:
+            arrays["shortfalls"] = np.zeros(len(arrays["trajectories"]))
+        missing = [k for k in _FIELDS if k not in arrays]
+        if missing:
+            raise ValueError(f"npz archive lacks the arrays {missing}")
+        return cls(**arrays)
 
 
-_FIELDS = ("configs", "times", "trajectory_ids", "positions", "rotations", "trajectories")
+_FIELDS = (
+    "configs",
+    "times",
+    "trajectory_ids",
+    "positions",
+    "rotations",
+    "trajectories",
+    "shortfalls",
+)
 
 
 def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.ndarray]:
@@ -121,24 +161,45 @@ def build_experience_graph(
     task's, by `plan`.
 
     Attempt j gets its own child generator; a failed attempt is replaced by the next j, up to
-    M * attempts_per_trajectory attempts; NoExperienceError if none succeeds. Each trajectory is
-    cut into cfg.waypoints interior waypoints (its start and goal are the task model's).
+    M * attempts_per_trajectory attempts. Where fewer than M meet the constraints, the failed
+    attempts within cfg.fill_shortfall of them follow, least shortfall first, up to M;
+    NoExperienceError if that leaves none. Each trajectory is cut into cfg.waypoints interior
+    waypoints (its start and goal are the task model's).
     """
-    found: list[np.ndarray] = []
+    met: list[Attempt] = []
+    short: list[Attempt] = []
     attempts = n_trajectories * cfg.attempts_per_trajectory
     for j in range(attempts):
-        if len(found) == n_trajectories:
+        if len(met) == n_trajectories:
             break
-        trajectory = plan(j, np.random.default_rng(rng.integers(2**63)))
-        if trajectory is not None:
-            found.append(np.asarray(trajectory, dtype=float))
-    if not found:
-        raise NoExperienceError(f"no trajectory of G_exp was found in {attempts} attempts")
-    return graph_of(np.stack(found), ee_poses, cfg.waypoints)
+        attempt = plan(j, np.random.default_rng(rng.integers(2**63)))
+        if attempt.shortfall <= 0:
+            met.append(attempt)
+        elif attempt.shortfall <= cfg.fill_shortfall:
+            short.append(attempt)
+    short.sort(key=lambda a: a.shortfall)
+    kept = (met + short)[:n_trajectories]
+    if not kept:
+        raise NoExperienceError(
+            f"no trajectory of G_exp came within {cfg.fill_shortfall} m of the map's "
+            f"constraints in {attempts} attempts"
+        )
+    return graph_of(
+        np.stack([np.asarray(a.trajectory, dtype=float) for a in kept]),
+        ee_poses,
+        cfg.waypoints,
+        np.array([a.shortfall for a in kept], dtype=float),
+    )
 
 
-def graph_of(trajectories: np.ndarray, ee_poses: EePoses, waypoints: int) -> ExperienceGraph:
-    """G_exp of trajectories (M, T+1, 8), each cut into `waypoints` interior waypoints."""
+def graph_of(
+    trajectories: np.ndarray,
+    ee_poses: EePoses,
+    waypoints: int,
+    shortfalls: np.ndarray | None = None,
+) -> ExperienceGraph:
+    """G_exp of trajectories (M, T+1, 8), each cut into `waypoints` interior waypoints, with their
+    shortfalls (M,) from the map's constraints (default: all met)."""
     times, configs, ids = [], [], []
     for j, trajectory in enumerate(trajectories):
         t, q = discretise(trajectory, waypoints)
@@ -154,13 +215,20 @@ def graph_of(trajectories: np.ndarray, ee_poses: EePoses, waypoints: int) -> Exp
         positions=np.asarray(positions, dtype=float),
         rotations=np.asarray(rotations, dtype=float),
         trajectories=np.asarray(trajectories, dtype=float),
+        shortfalls=np.zeros(len(trajectories)) if shortfalls is None else shortfalls,
     )
 
 
 def grown(graph: ExperienceGraph, trajectories: np.ndarray, ee_poses: EePoses) -> ExperienceGraph:
-    """G_exp with more trajectories (R, T+1, 8), cut like its own; its nodes keep their indices."""
+    """G_exp with more trajectories (R, T+1, 8) that meet the constraints, cut like its own; its
+    nodes keep their indices."""
     waypoints = int(np.sum(graph.trajectory_ids == 0))
-    return graph_of(np.concatenate([graph.trajectories, trajectories]), ee_poses, waypoints)
+    return graph_of(
+        np.concatenate([graph.trajectories, trajectories]),
+        ee_poses,
+        waypoints,
+        np.concatenate([graph.shortfalls, np.zeros(len(trajectories))]),
+    )
 
 
 def experience_edges(

@@ -10,6 +10,7 @@ from blind_engine.learning.likelihood import QSolver
 from blind_engine.map.occupancy import OccupancyGrid
 from blind_engine.task.cells import BodyCells, CellCfg, fit_cells
 from blind_engine.task.experience import (
+    Attempt,
     ExperienceCfg,
     ExperienceGraph,
     build_experience_graph,
@@ -21,15 +22,15 @@ from blind_engine.task.model import TaskModel
 START, GOAL = np.full(8, -0.5), np.full(8, 0.5)
 
 
-def via_point_planner(j: int, rng: np.random.Generator) -> np.ndarray:
+def via_point_planner(j: int, rng: np.random.Generator) -> Attempt:
     """A real, simple planner: straight lines in joint space through a random via point, from a
-    start and to a goal perturbed for j >= 1."""
+    start and to a goal perturbed for j >= 1 (on a map without obstacles: always met)."""
     start = START + (rng.normal(0.0, 0.05, 8) if j else 0.0)
     goal = GOAL + (rng.normal(0.0, 0.05, 8) if j else 0.0)
     via = 0.5 * (start + goal) + rng.normal(0.0, 0.3, size=start.shape)
     s = np.linspace(0.0, 1.0, 21)[:, None]
     first, second = start + 2 * s[:11] * (via - start), via + (2 * s[11:] - 1) * (goal - via)
-    return np.vstack([first, second])
+    return Attempt(np.vstack([first, second]))
 
 
 def toy_ee(qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

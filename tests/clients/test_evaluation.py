@@ -187,6 +187,7 @@ def test_tiny_evaluation_writes_every_artefact(tiny) -> None:
     # the nominal Box: TrajOpt on the observed map passes through the unsensed lid in some
     # trajectories of G_exp and not in others
     assert 0 < graph["safe_trajectories"] < graph["trajectories"], graph
+    assert graph["met_trajectories"] == graph["trajectories"], graph  # none needed filling
     assert graph["build_cpu_time"] > 0 and graph["build_time"] > 0, graph
 
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from blind_engine.task.experience import (
+    Attempt,
     ExperienceCfg,
     ExperienceGraph,
     NoExperienceError,
@@ -49,21 +52,58 @@ def test_edges_follow_the_strictly_later_rule_and_form_a_dag() -> None:
 def test_failed_plans_are_retried_and_all_failures_raise() -> None:
     calls = []
 
-    def flaky(j: int, rng: np.random.Generator) -> np.ndarray | None:
+    def flaky(j: int, rng: np.random.Generator) -> Attempt:
         calls.append(j)
-        return None if len(calls) % 2 else via_point_planner(j, rng)
+        attempt = via_point_planner(j, rng)
+        return replace(attempt, shortfall=0.5) if len(calls) % 2 else attempt
 
     cfg = ExperienceCfg(waypoints=4)
     rng = np.random.default_rng(1)
     graph = build_experience_graph(flaky, toy_ee, 3, cfg, rng)
     assert len(graph.trajectories) == 3 and len(graph.configs) == 12
     assert calls == list(range(6))
+    np.testing.assert_array_equal(graph.shortfalls, np.zeros(3))
 
-    def never(j: int, rng: np.random.Generator) -> None:
-        return None
+    def never(j: int, rng: np.random.Generator) -> Attempt:
+        return replace(via_point_planner(j, rng), shortfall=0.5)
 
     with pytest.raises(NoExperienceError, match="no trajectory"):
         build_experience_graph(never, toy_ee, 3, cfg, rng)
+
+
+def test_near_misses_make_up_a_graph_short_of_met_trajectories_least_shortfall_first() -> None:
+    shortfalls = {0: 0.02, 1: 0.0, 2: 0.01, 3: 0.2, 4: 0.005, 5: float("nan")}
+
+    def planner(j: int, rng: np.random.Generator) -> Attempt:
+        return replace(via_point_planner(j, rng), shortfall=shortfalls[j])
+
+    cfg = ExperienceCfg(waypoints=4, attempts_per_trajectory=2, fill_shortfall=0.03)
+    graph = build_experience_graph(planner, toy_ee, 3, cfg, np.random.default_rng(2))
+    # the met attempt first, then the two nearest misses (0.02 would be a fourth; 0.2 and NaN
+    # are beyond the bound)
+    np.testing.assert_array_equal(graph.shortfalls, [0.0, 0.005, 0.01])
+    reference = np.random.default_rng(2)
+    seeds = [reference.integers(2**63) for _ in range(6)]
+    expected = [via_point_planner(j, np.random.default_rng(seeds[j])).trajectory for j in (1, 4, 2)]
+    np.testing.assert_array_equal(graph.trajectories, np.stack(expected))
+    loaded = ExperienceGraph.from_npz_bytes(graph.to_npz_bytes())
+    np.testing.assert_array_equal(loaded.shortfalls, graph.shortfalls)
+
+    strict = replace(cfg, fill_shortfall=0.0)
+    graph = build_experience_graph(planner, toy_ee, 3, strict, np.random.default_rng(2))
+    assert len(graph.trajectories) == 1
+
+
+def test_an_archive_from_before_shortfalls_loads_as_all_met() -> None:
+    import io
+
+    graph = make_graph(seed=4)
+    buf = io.BytesIO()
+    fields = ("configs", "times", "trajectory_ids", "positions", "rotations", "trajectories")
+    np.savez(buf, **{k: getattr(graph, k) for k in fields})
+    loaded = ExperienceGraph.from_npz_bytes(buf.getvalue())
+    np.testing.assert_array_equal(loaded.shortfalls, np.zeros(len(graph.trajectories)))
+    np.testing.assert_array_equal(loaded.configs, graph.configs)
 
 
 def test_trajectories_differ_and_first_solves_the_task_itself() -> None:
@@ -77,7 +117,15 @@ def test_trajectories_differ_and_first_solves_the_task_itself() -> None:
 def test_save_load_round_trip_and_reuse_for_a_new_problem() -> None:
     graph = make_graph(seed=3)
     loaded = ExperienceGraph.from_npz_bytes(graph.to_npz_bytes())
-    for name in ("configs", "times", "trajectory_ids", "positions", "rotations", "trajectories"):
+    for name in (
+        "configs",
+        "times",
+        "trajectory_ids",
+        "positions",
+        "rotations",
+        "trajectories",
+        "shortfalls",
+    ):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(graph, name))
     model = make_model(loaded, np.full(8, -0.4), np.full(8, 0.6))
     np.testing.assert_allclose(model.configs[model.goal], np.full(8, 0.6))
