@@ -3,7 +3,8 @@
 The trajectory is seeded through IK solutions of the targets. When the solve ends in collision,
 the targets it did not meet are dropped and the problem is solved again (all of them if every
 target was met): a target that cannot be reached without collision is reported unmet and never
-makes the solve fail.
+makes the solve fail. Where the solve without them misses the constraints too, the guided one is
+kept if it misses them by no more than d_s (`kept_run`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,21 @@ from blind_engine.trajopt.config import TrajOptCfg
 from blind_engine.trajopt.poses import GuidanceCfg, PoseTarget, PoseTerm
 from blind_engine.trajopt.result import Profile, TrajOptResult
 from blind_engine.trajopt.solver import TrajOpt
+
+
+def kept_run(runs: Sequence[TrajOptResult], near_miss: float) -> TrajOptResult:
+    """The solve Guided TrajOpt returns of its runs (each with fewer targets than the one before):
+    the one that meets the constraints; else the first that misses them by at most near_miss
+    (d_s: it still keeps out of the map's voxels), since dropping targets that buys no safety
+    only loses the guidance (a world whose start or goal touch the map's voxels misses them
+    with or without targets); else the one that misses them least."""
+    for run in runs:
+        if run.success:
+            return run
+    for run in runs:
+        if run.max_violation <= near_miss:
+            return run
+    return min(runs, key=lambda run: run.max_violation)
 
 
 class GuidedTrajOpt(TrajOpt):
@@ -66,8 +82,12 @@ class GuidedTrajOpt(TrajOpt):
             # if all hold, every target goes: collision avoidance wins over guidance
             met = terms[0].met(runs[-1].trajectory)
             active = tuple(t for t, ok in zip(active, met, strict=True) if ok and not all(met))
-        final = runs[-1]
-        status = final.status if len(runs) == 1 else f"{final.status} after dropping targets"
+        final = kept_run(runs, self.cfg.safe_distance)
+        status = final.status
+        if final is not runs[0]:
+            status += " after dropping targets"
+        elif len(runs) > 1:
+            status += ", targets kept (without them the constraints were missed too)"
         return dataclasses.replace(
             final,
             status=status,

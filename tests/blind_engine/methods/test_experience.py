@@ -8,6 +8,8 @@ import pytest
 
 from blind_engine.methods.config import MethodCfg
 from blind_engine.methods.experience import plan_experience
+from blind_engine.methods.followers import GuidedFollower
+from blind_engine.methods.models import method_task_model
 from blind_engine.methods.problem import Problem
 from blind_engine.methods.world import World
 from sim_scenes.ground_truth import GroundTruth
@@ -41,3 +43,12 @@ def test_a_world_whose_ends_touch_the_map_gets_a_graph_of_near_misses_clear_of_i
         assert min(world.clearance(q) for q in inner) >= 0
     truth = GroundTruth(scene)
     assert any(not any(truth.check_trajectory(t)) for t in graph.trajectories)
+    # Guided TrajOpt through a trajectory's own poses misses the constraints with or without
+    # them, so it keeps them: the candidate follows its guidance
+    model = method_task_model(world, problem, graph, cfg.blind, cfg.grid)
+    path = model.trajectory_paths()[0]
+    motion = GuidedFollower(world, cfg.blind.orientation_weight).follow(
+        model, path, np.random.default_rng(0)
+    )
+    assert "targets kept" in motion.status or motion.success, motion.status
+    assert sum(motion.targets_met) >= len(motion.targets_met) - 1, motion.targets_met

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from blind_engine.map.distance_field import DistanceField
-from blind_engine.trajopt.guided import GuidedTrajOpt
+from blind_engine.trajopt.guided import GuidedTrajOpt, kept_run
 from blind_engine.trajopt.poses import GuidanceCfg, PoseTarget
 from sim_scenes.ground_truth import GroundTruth
 from sim_scenes.robot import planning_geometry
@@ -90,3 +90,22 @@ def test_iterations_are_capped_over_every_round(
     assert result.iterations <= 3
     with pytest.raises(ValueError, match="max_iterations must be >= 0"):
         GuidanceCfg(max_iterations=-1)
+
+
+def test_the_guided_run_is_kept_when_dropping_targets_buys_no_safety(
+    planner: GuidedTrajOpt,
+) -> None:
+    """Of the runs (all targets, then fewer): the one that meets the constraints; else the first
+    within d_s of them; else the least violating."""
+    solved = planner.solve(walls.START, walls.GOAL)
+    assert solved.success
+
+    def run(violation: float):
+        return dataclasses.replace(solved, success=violation == 0.0, max_violation=violation)
+
+    guided, fewer, none = run(0.004), run(0.002), run(0.0)
+    assert kept_run([guided, none], 0.03) is none
+    assert kept_run([guided, fewer], 0.03) is guided
+    deep = run(0.08)
+    assert kept_run([deep, fewer], 0.03) is fewer
+    assert kept_run([deep, run(0.05)], 0.03).max_violation == 0.05
