@@ -136,14 +136,19 @@ _FIELDS = (
 )
 
 
-def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.ndarray]:
-    """Interior waypoints (K, dof) of a uniformly timed trajectory at times k / (K + 1)."""
+def at_times(trajectory: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """A uniformly timed trajectory (T+1, dof) at normalised times (m,) in [0, 1], interpolated."""
     steps = len(trajectory) - 1
-    times = np.arange(1, waypoints + 1) / (waypoints + 1)
-    s = times * steps
+    s = np.clip(times, 0.0, 1.0) * steps
     i = np.minimum(np.floor(s).astype(int), steps - 1)
     frac = (s - i)[:, None]
-    return times, (1 - frac) * trajectory[i] + frac * trajectory[i + 1]
+    return (1 - frac) * trajectory[i] + frac * trajectory[i + 1]
+
+
+def discretise(trajectory: np.ndarray, waypoints: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interior waypoints (K, dof) of a uniformly timed trajectory at times k / (K + 1)."""
+    times = np.arange(1, waypoints + 1) / (waypoints + 1)
+    return times, at_times(trajectory, times)
 
 
 class NoExperienceError(RuntimeError):
@@ -295,4 +300,5 @@ def task_model(
         trajectory_ids=ids,
         switch_cost=switch_cost,
         cells=None if edge_cells is None else edge_cells(configs[src], configs[dst]),
+        trajectories=graph.trajectories,
     )

@@ -55,6 +55,9 @@ class TaskModel:
     #: activations of the workspace cells by each edge's motion (`blind_engine.task.cells`),
     #: shape (E, K), or None (only the segment likelihood needs them)
     cells: sp.csr_matrix | None = None
+    #: the G_exp trajectories the nodes come from, uniformly timed, shape (M, T+1, 8), or None
+    #: (grid; or a model that does not keep them)
+    trajectories: np.ndarray | None = None
     #: whether each edge switches trajectory, shape (E,) (derived)
     switches: np.ndarray = field(init=False, repr=False)
     #: src * n + dst of the edges, sorted, and the edge index of each (derived, for lookups)
