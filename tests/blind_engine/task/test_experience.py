@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -117,16 +117,8 @@ def test_trajectories_differ_and_first_solves_the_task_itself() -> None:
 def test_save_load_round_trip_and_reuse_for_a_new_problem() -> None:
     graph = make_graph(seed=3)
     loaded = ExperienceGraph.from_npz_bytes(graph.to_npz_bytes())
-    for name in (
-        "configs",
-        "times",
-        "trajectory_ids",
-        "positions",
-        "rotations",
-        "trajectories",
-        "shortfalls",
-    ):
-        np.testing.assert_array_equal(getattr(loaded, name), getattr(graph, name))
+    for field in fields(ExperienceGraph):
+        np.testing.assert_array_equal(getattr(loaded, field.name), getattr(graph, field.name))
     model = make_model(loaded, np.full(8, -0.4), np.full(8, 0.6))
     np.testing.assert_allclose(model.configs[model.goal], np.full(8, 0.6))
     assert model.n_nodes == len(graph.configs) + 2
