@@ -44,7 +44,7 @@ def plan_experience(
     the task's goal; unreachable targets stay unmet. Where obstacles make several local optima
     (the Stove's kitchen) the initialisation picks one, so each problem starts from TRAJOPT's
     random via-point trajectory. Where fewer than M meet the map's constraints, the nearest
-    misses make up the rest (`ExperienceCfg.fill_shortfall`).
+    misses, within d_s of them, make up the rest (`build_experience_graph`).
     """
     robot = world.robot
     goal_pose = problem.goal_pose
@@ -74,4 +74,5 @@ def plan_experience(
         return attempt(world.planner.solve(start, problem.goal, targets, init))
 
     m = problem.task.experience_trajectories
-    return build_experience_graph(plan, world.ee_poses, m, cfg.blind.experience, rng)
+    near_miss = cfg.trajopt.safe_distance
+    return build_experience_graph(plan, world.ee_poses, m, cfg.blind.experience, rng, near_miss)

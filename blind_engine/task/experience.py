@@ -47,17 +47,12 @@ class ExperienceCfg:
     waypoints: int = 8
     #: planning attempts allowed per trajectory before giving up on filling all M
     attempts_per_trajectory: int = 3
-    #: where fewer than M attempts meet the constraints, failed ones that miss them by at most
-    #: this (m) make up the rest, least shortfall first: d_s, so that they still keep out of what
-    #: the map holds. Held-out Stove worlds whose start and goal touch the map's voxels had no
-    #: G_exp, all 30 attempts 2-24 mm short (the critic judges a candidate, not the map)
-    fill_shortfall: float = 0.03
 
     def __post_init__(self) -> None:
-        if self.waypoints < 1 or self.attempts_per_trajectory < 1 or self.fill_shortfall < 0:
+        if self.waypoints < 1 or self.attempts_per_trajectory < 1:
             raise ValueError(
-                f"need waypoints >= 1, attempts_per_trajectory >= 1 and fill_shortfall >= 0, got "
-                f"{self.waypoints}, {self.attempts_per_trajectory}, {self.fill_shortfall}"
+                f"need waypoints >= 1 and attempts_per_trajectory >= 1, got "
+                f"{self.waypoints}, {self.attempts_per_trajectory}"
             )
 
 
@@ -161,15 +156,19 @@ def build_experience_graph(
     n_trajectories: int,
     cfg: ExperienceCfg,
     rng: np.random.Generator,
+    near_miss: float,
 ) -> ExperienceGraph:
     """CreateGexp (Algorithm 1, line 2): M = n_trajectories trajectories of problems near the
     task's, by `plan`.
 
     Attempt j gets its own child generator; a failed attempt is replaced by the next j, up to
     M * attempts_per_trajectory attempts. Where fewer than M meet the constraints, the failed
-    attempts within cfg.fill_shortfall of them follow, least shortfall first, up to M;
-    NoExperienceError if that leaves none. Each trajectory is cut into cfg.waypoints interior
-    waypoints (its start and goal are the task model's).
+    attempts that miss them by at most near_miss (m) follow, least shortfall first, up to M;
+    NoExperienceError if that leaves none. The planner passes d_s, so that a near miss still
+    keeps out of the map's voxels: held-out Stove worlds whose start or goal lies inside them
+    had no G_exp, all 30 attempts 2-24 mm short, and the critic judges a candidate, not the map.
+    Each trajectory is cut into cfg.waypoints interior waypoints (its start and goal are the
+    task model's).
     """
     met: list[Attempt] = []
     short: list[Attempt] = []
@@ -180,13 +179,13 @@ def build_experience_graph(
         attempt = plan(j, np.random.default_rng(rng.integers(2**63)))
         if attempt.shortfall <= 0:
             met.append(attempt)
-        elif attempt.shortfall <= cfg.fill_shortfall:
+        elif attempt.shortfall <= near_miss:
             short.append(attempt)
     short.sort(key=lambda a: a.shortfall)
     kept = (met + short)[:n_trajectories]
     if not kept:
         raise NoExperienceError(
-            f"no trajectory of G_exp came within {cfg.fill_shortfall} m of the map's "
+            f"no trajectory of G_exp came within {near_miss} m of the map's "
             f"constraints in {attempts} attempts"
         )
     return graph_of(

@@ -44,7 +44,7 @@ def make_graph(
 ) -> ExperienceGraph:
     cfg = cfg or ExperienceCfg(waypoints=6)
     rng = np.random.default_rng(seed)
-    return build_experience_graph(via_point_planner, toy_ee, n_trajectories, cfg, rng)
+    return build_experience_graph(via_point_planner, toy_ee, n_trajectories, cfg, rng, 0.0)
 
 
 def free_grid() -> OccupancyGrid:

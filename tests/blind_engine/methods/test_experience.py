@@ -35,7 +35,7 @@ def test_a_world_whose_ends_touch_the_map_gets_a_graph_of_near_misses_clear_of_i
     graph = plan_experience(world, problem, cfg, np.random.default_rng(0))
     assert len(graph.trajectories) == scene.planning.experience_trajectories
     assert np.all(graph.shortfalls > 0), graph.shortfalls  # none met the constraints
-    assert np.all(graph.shortfalls <= cfg.blind.experience.fill_shortfall)
+    assert np.all(graph.shortfalls <= cfg.trajopt.safe_distance)
     assert np.all(np.diff(graph.shortfalls) >= 0)
     relax = round(cfg.trajopt.endpoint_hold_steps + cfg.trajopt.endpoint_relax_steps)
     for trajectory in graph.trajectories:

@@ -59,7 +59,7 @@ def test_failed_plans_are_retried_and_all_failures_raise() -> None:
 
     cfg = ExperienceCfg(waypoints=4)
     rng = np.random.default_rng(1)
-    graph = build_experience_graph(flaky, toy_ee, 3, cfg, rng)
+    graph = build_experience_graph(flaky, toy_ee, 3, cfg, rng, 0.03)
     assert len(graph.trajectories) == 3 and len(graph.configs) == 12
     assert calls == list(range(6))
     np.testing.assert_array_equal(graph.shortfalls, np.zeros(3))
@@ -68,7 +68,7 @@ def test_failed_plans_are_retried_and_all_failures_raise() -> None:
         return replace(via_point_planner(j, rng), shortfall=0.5)
 
     with pytest.raises(NoExperienceError, match="no trajectory"):
-        build_experience_graph(never, toy_ee, 3, cfg, rng)
+        build_experience_graph(never, toy_ee, 3, cfg, rng, 0.03)
 
 
 def test_near_misses_make_up_a_graph_short_of_met_trajectories_least_shortfall_first() -> None:
@@ -77,8 +77,8 @@ def test_near_misses_make_up_a_graph_short_of_met_trajectories_least_shortfall_f
     def planner(j: int, rng: np.random.Generator) -> Attempt:
         return replace(via_point_planner(j, rng), shortfall=shortfalls[j])
 
-    cfg = ExperienceCfg(waypoints=4, attempts_per_trajectory=2, fill_shortfall=0.03)
-    graph = build_experience_graph(planner, toy_ee, 3, cfg, np.random.default_rng(2))
+    cfg = ExperienceCfg(waypoints=4, attempts_per_trajectory=2)
+    graph = build_experience_graph(planner, toy_ee, 3, cfg, np.random.default_rng(2), 0.03)
     # the met attempt first, then the two nearest misses (0.02 would be a fourth; 0.2 and NaN
     # are beyond the bound)
     np.testing.assert_array_equal(graph.shortfalls, [0.0, 0.005, 0.01])
@@ -89,8 +89,7 @@ def test_near_misses_make_up_a_graph_short_of_met_trajectories_least_shortfall_f
     loaded = ExperienceGraph.from_npz_bytes(graph.to_npz_bytes())
     np.testing.assert_array_equal(loaded.shortfalls, graph.shortfalls)
 
-    strict = replace(cfg, fill_shortfall=0.0)
-    graph = build_experience_graph(planner, toy_ee, 3, strict, np.random.default_rng(2))
+    graph = build_experience_graph(planner, toy_ee, 3, cfg, np.random.default_rng(2), 0.0)
     assert len(graph.trajectories) == 1
 
 
