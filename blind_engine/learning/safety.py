@@ -53,12 +53,19 @@ class SafetyCfg:
     #: 5, 0, 0.05, 0.1, 0.2 and 0.4 gave the Box 2.02, 1.61, 1.53, 1.54, 1.89 critiques and the
     #: Stove 1.56, 1.60, 1.45, 1.53 (0.4 not run)
     near_seen: float = 0.1
+    #: hidden obstacles rest on what the camera saw (a glass pane stands on a floor, heat rises
+    #: from a cooktop): near_seen's distance is the shortest way to an observed voxel that first
+    #: drops straight down, the drop counted at 1 / support of its length
+    #: (`segments.seen_distance`; 1: the Euclidean distance). Over development Box and Stove
+    #: v0-19 x 5, 1, 2 and 3 gave the Box 1.70, 1.71, 1.88 critiques and the Stove 1.19, 1.08,
+    #: 1.08
+    support: float = 2.0
 
     def __post_init__(self) -> None:
         if not (0 < self.prior_success < 1 and self.hit > 0 and 0 < self.blame_floor <= 1):
             raise ValueError(f"need 0 < prior_success < 1, hit > 0, 0 < blame_floor <= 1: {self}")
-        if not self.near_seen >= 0:
-            raise ValueError(f"need near_seen >= 0, got {self.near_seen}")
+        if not (self.near_seen >= 0 and self.support >= 1):
+            raise ValueError(f"need near_seen >= 0 and support >= 1: {self}")
         if not (self.chains >= 1 and self.sweeps >= 1 and self.burn_in >= 0):
             raise ValueError(f"need chains, sweeps >= 1 and burn_in >= 0, got {self}")
 

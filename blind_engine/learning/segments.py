@@ -9,12 +9,18 @@ probability that every segment is good, estimated from the posterior samples
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 
 from blind_engine.learning.safety import SafetyCfg, SafetyPosterior, calibrate_occupancy
 from blind_engine.task.cells import BodyCells, resample
 from blind_engine.task.model import TaskModel
+
+#: drops looked at by `seen_distance`, metres: 0 to 0.8 in steps of 0.05 (at support 2 the
+#: deepest costs 0.4 m, where near_seen's prior has fallen by e^4)
+DROPS: np.ndarray = np.arange(17) * 0.05
 
 
 class SegmentLearner:
@@ -31,10 +37,10 @@ class SegmentLearner:
         cells: BodyCells,
         cfg: SafetyCfg,
         bad_edge_penalty: float,
-        seen_distance: np.ndarray | None = None,
+        seen: np.ndarray | None = None,
     ) -> None:
-        """seen_distance: each cell centre's distance (K,) to the nearest occupied voxel of the
-        observed map, metres, for cfg.near_seen (None: the same prior in every cell)."""
+        """seen: each cell centre's distance (K,) to the observed map, metres, for cfg.near_seen
+        (`seen_distance`; None: the same prior in every cell)."""
         if model.cells is None:
             raise ValueError("the segment likelihood needs a task model with cell activations")
         self.model, self.body, self.cfg, self.penalty = model, cells, cfg, bad_edge_penalty
@@ -44,8 +50,8 @@ class SegmentLearner:
         rest = cells.along(model.configs[[model.start, model.goal]][:, None, :])
         known_free = np.asarray(rest.sum(axis=0)).ravel()
         relative = None
-        if cfg.near_seen > 0 and seen_distance is not None:
-            relative = -np.maximum(np.asarray(seen_distance, dtype=float), 0.0) / cfg.near_seen
+        if cfg.near_seen > 0 and seen is not None:
+            relative = -np.maximum(np.asarray(seen, dtype=float), 0.0) / cfg.near_seen
         occupied = calibrate_occupancy(own_paths(model), cfg, known_free, relative)
         self.posterior = SafetyPosterior(cells.n_features, occupied, cfg)
         self.posterior.add(rest, np.ones(2, dtype=bool))
@@ -155,3 +161,15 @@ def own_paths(model: TaskModel) -> sp.csr_matrix:
     (`TaskModel.trajectory_paths`)."""
     rows = [np.asarray(model.cells[model.edge_ids(p)].sum(0)) for p in model.trajectory_paths()]
     return sp.csr_matrix(np.vstack(rows))
+
+
+def seen_distance(
+    distance: Callable[[np.ndarray], np.ndarray], points: np.ndarray, cfg: SafetyCfg
+) -> np.ndarray:
+    """Each point's distance (n,) to the observed map for near_seen's prior: the shortest way
+    that first drops straight down by h (counted as h / cfg.support) and then goes straight to
+    an occupied voxel, over the drops of DROPS; `distance` is the map's field."""
+    points = np.asarray(points, dtype=float)
+    down = DROPS[:, None, None] * np.array([0.0, 0.0, 1.0])
+    way = distance((points[None] - down).reshape(-1, 3)).reshape(len(DROPS), len(points))
+    return (way + DROPS[:, None] / cfg.support).min(axis=0)

@@ -25,7 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from blind_engine.learning.learners import BirlLearner, PenaltyLearner, RandomLearner, RewardLearner
-from blind_engine.learning.segments import SegmentLearner
+from blind_engine.learning.segments import SegmentLearner, seen_distance
 from blind_engine.loop.critique import Accept, Candidate, Critic
 from blind_engine.loop.episode import (
     BlindEpisode,
@@ -135,7 +135,7 @@ class LoopMethod:
         grower = None
         if self.learner == "birl" and c.likelihood == "segment" and graph is not None:
             cells = graph_cells(world, graph, c)
-            seen = world.field.distance(cells.centres())
+            seen = seen_distance(world.field.distance, cells.centres(), c.safety)
             learner = SegmentLearner(model, cells, c.safety, c.bad_edge_penalty, seen)
             if c.max_growths > 0 and self.motion == "guided":
                 unknown = problem.task.unknown_space_feature

@@ -16,8 +16,10 @@ from blind_engine.learning.safety import (
     calibrate_occupancy,
     log1mexp,
 )
-from blind_engine.learning.segments import SegmentLearner, own_paths
+from blind_engine.learning.segments import SegmentLearner, own_paths, seen_distance
 from blind_engine.loop.guidance import best_paths, ranked_paths
+from blind_engine.map.distance_field import DistanceField
+from blind_engine.map.occupancy import OCCUPIED, UNKNOWN, OccupancyGrid
 from blind_engine.task.cells import CellCfg, fit_cells
 from blind_engine.task.experience import ExperienceCfg
 from tests.blind_engine.task_models import dp_path, make_graph, make_model, toy_cells
@@ -79,6 +81,27 @@ def test_cells_near_what_the_camera_saw_are_a_priori_likelier_occupied() -> None
     assert log_safe[0] < log_safe[1], "the motion along the surface is the riskier"
     uniform = calibrate_occupancy(totals, SafetyCfg(prior_success=0.4))
     assert np.ptp(uniform) == 0, "without near_seen every cell has the same prior"
+
+
+def test_what_rests_on_a_seen_surface_counts_as_near_it() -> None:
+    """A cell above an observed floor is nearer to it, for the prior, by the support factor of
+    its height; one beside an observed wall keeps its Euclidean distance; support 1 is the
+    Euclidean distance everywhere. On the real distance field of a map with a floor and a wall."""
+    states = np.full((60, 60, 60), UNKNOWN, dtype=np.uint8)
+    states[:, :, :2] = OCCUPIED  # a floor: z 0 to 0.05
+    states[:2, :, 30:] = OCCUPIED  # a wall standing off the floor: x 0 to 0.05, z 0.75 up
+    field = DistanceField(OccupancyGrid(np.zeros(3), 0.025, states))
+    above = np.array([[1.0, 0.75, 0.45]])  # 0.4 m over the floor, far from the wall
+    beside = np.array([[0.45, 0.75, 1.2]])  # 0.4 m from the wall, 1.15 m over the floor
+    points = np.vstack([above, beside])
+    euclid = field.distance(points)
+    np.testing.assert_allclose(euclid, [0.4, 0.4], atol=0.01)
+    plain = seen_distance(field.distance, points, SafetyCfg(support=1.0))
+    np.testing.assert_allclose(plain, euclid)
+    rested = seen_distance(field.distance, points, SafetyCfg(support=2.0))
+    np.testing.assert_allclose(rested, [0.2, 0.4], atol=0.01)
+    with pytest.raises(ValueError, match="support >= 1"):
+        SafetyCfg(support=0.5)
 
 
 def toy_learner(seed: int, chains: int = 16) -> tuple[SegmentLearner, object]:
