@@ -181,6 +181,28 @@ def test_blind_grows_its_graph_rather_than_show_a_rejected_path_again(hot_plate)
         BlindCfg(max_growths=-1)
 
 
+def test_blind_grows_its_graph_when_no_path_is_likely_good(hot_plate) -> None:
+    """With an unshown path left, G_exp grows after a rejection only if that path's probability
+    that every segment is good is below grow_below."""
+    scene, world, problem = hot_plate
+    line = world.planner.solve(problem.start, problem.goal)
+    assert line.success, line.status
+    waypoints = MethodCfg().blind.experience.waypoints
+    twice = dataclasses.replace(
+        problem,
+        experience=graph_of(np.stack([line.trajectory] * 2), world.ee_poses, waypoints),
+    )
+    grown = {}
+    for below in (1e-9, 0.99):
+        cfg = MethodCfg(blind=BlindCfg(budget=2, grow_below=below))
+        result = make_method("blind", cfg).run(
+            world, twice, TruthCritic(scene), np.random.default_rng(0)
+        )
+        assert result.records[0].labels is not None, "the line misses the hot zone"
+        grown[below] = result.records[1].grown
+    assert grown[1e-9] == 0 and grown[0.99] > 0, grown
+
+
 @pytest.mark.slow
 def test_blind_learns_to_avoid_an_invisible_hot_zone(hot_plate) -> None:
     """With the same prior in every cell, BLIND's first candidate follows TrajOpt's line into
