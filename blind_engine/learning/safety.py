@@ -48,11 +48,12 @@ class SafetyCfg:
     blame_floor: float = 0.1
     #: hidden obstacles lie near what the camera saw (a glass pane on a visible floor, a hot
     #: zone over a visible cooktop): a cell's prior log-odds of being occupied fall by its
-    #: distance to the observed map's nearest occupied voxel over this many metres, so by one
-    #: per cell of 0.1 m (0: the same prior everywhere). Over development Box and Stove v0-19 x
-    #: 5, 0, 0.05, 0.1, 0.2 and 0.4 gave the Box 2.02, 1.61, 1.53, 1.54, 1.89 critiques and the
-    #: Stove 1.56, 1.60, 1.45, 1.53 (0.4 not run)
-    near_seen: float = 0.1
+    #: distance to the observed map (`support`) over this many metres (0: the same prior
+    #: everywhere). Over development Box and Stove v0-19 x 5 with support 2, 0.05, 0.06, 0.07,
+    #: 0.08, 0.1 and 0.15 gave the Box 1.41, 1.37, 1.43, 1.58, 1.62, 1.81 critiques and the
+    #: Stove 1.40 (80 episodes), 1.14, 1.15, 1.13, 1.08 (0.15 not run); 0.06 has the least
+    #: mean over both tasks (at the Euclidean distance, 0.1 had been the best)
+    near_seen: float = 0.06
     #: hidden obstacles rest on what the camera saw (a glass pane stands on a floor, heat rises
     #: from a cooktop): near_seen's distance is the shortest way to an observed voxel that first
     #: drops straight down, the drop counted at 1 / support of its length

@@ -19,7 +19,7 @@ from blind_engine.task.cells import BodyCells, resample
 from blind_engine.task.model import TaskModel
 
 #: drops looked at by `seen_distance`, metres: 0 to 0.8 in steps of 0.05 (at support 2 the
-#: deepest costs 0.4 m, where near_seen's prior has fallen by e^4)
+#: deepest costs 0.4 m, where the default near_seen's prior has fallen by e^6.7)
 DROPS: np.ndarray = np.arange(17) * 0.05
 
 
