@@ -58,8 +58,8 @@ class SafetyCfg:
     #: from a cooktop): near_seen's distance is the shortest way to an observed voxel that first
     #: drops straight down, the drop counted at 1 / support of its length
     #: (`segments.seen_distance`; 1: the Euclidean distance). Over development Box and Stove
-    #: v0-19 x 5, 1, 2 and 3 gave the Box 1.70, 1.71, 1.88 critiques and the Stove 1.19, 1.08,
-    #: 1.08
+    #: v0-19 x 5 at near_seen 0.1, 1, 2 and 3 gave the Box 1.70, 1.71, 1.88 critiques and the
+    #: Stove 1.19, 1.08, 1.08
     support: float = 2.0
 
     def __post_init__(self) -> None:

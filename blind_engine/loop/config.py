@@ -65,10 +65,10 @@ class BlindCfg:
     #: segment likelihood: new trajectories are planned into G_exp when every path the
     #: posterior ranks has been shown (Stove variation 8, run 1: a G_exp of one trajectory, its
     #: rejected motion shown 20 times), or when the best path's probability that every segment
-    #: is good falls below grow_below (0: only the first). Over development v0-19 x 5, 0.1 and
-    #: 0.05 grew where the next ranked path was to be accepted (Box v11 r0, r2, r3, v18 r3; 0.1:
-    #: Box 1.70 -> 1.76); 0.03 grows only in Box v18 r2, whose G_exp holds no safe trajectory
-    #: (20 critiques, a failure, -> 11)
+    #: is good falls below grow_below (0: only the first). In the development records (v0-19 x
+    #: 5), 0.1 or 0.05 would grow where the next ranked path was to be accepted (Box v11 r0, r2,
+    #: r3, v18 r3; run at 0.1, the Box needed 1.76 instead of 1.70); 0.03 grows only in Box v18
+    #: r2, whose G_exp holds no safe trajectory (20 critiques, a failure, -> 11)
     grow_below: float = 0.03
     #: trajectories planned per growth, and growths per episode at most (0: G_exp never grows)
     grow_trajectories: int = 3
